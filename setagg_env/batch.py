@@ -1,0 +1,595 @@
+"""The batched environment core: ``E`` environments × ``n`` agents stepped as arrays.
+
+The PettingZoo env (``E = 1``), the Gymnasium centralized env and the SB3 vector env are
+thin shells around :class:`BatchCore`; observations, rewards and flags are computed here
+once, for every env and agent, with no Python loop over either.
+
+Observation of agent i (float32, in this order; ``K`` neighbour slots, ``S`` sensed slots,
+``p`` model parameters; SPEC §6 — only what agent i may know):
+
+=======================  =========  =====================================================
+field                    size       meaning
+=======================  =========  =====================================================
+``q``                    m          own position q_i (absolute, unscaled)
+``qd``                   m          own velocity q̇_i
+``offset``               m          q_i − P_Xi(q_i)
+``nbr[k].rel``           m (×K)     q_i − q_j of the k-th current neighbour (by index j)
+``nbr[k].rel_vel``       m (×K)     q̇_i − q̇_j
+``nbr[k].weight``        1 (×K)     a_ij(t)
+``nbr[k].mask``          1 (×K)     1 if the slot holds a neighbour
+``sensed[s].rel``        m (×S)     q_i − q_j of the s-th nearest agent within R
+``sensed[s].mask``       1 (×S)     1 if the slot holds an agent
+``params``               p          own model parameters (θ of the arm, mass, …)
+=======================  =========  =====================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from . import control as ctl
+from . import graphs as gr
+from . import metrics as mt
+from ._validate import positive, positive_int
+from .scenarios import Scenario, make_scenario
+
+# --------------------------------------------------------------------------- options
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """A seeded distribution over episodes (``randomize=`` option); n stays fixed.
+
+    - ``q0_range``: initial positions uniform in ``[-q0_range, q0_range]^m`` (around the sets' shift)
+    - ``qd0_range``: initial velocities uniform in ``[-qd0_range, qd0_range]^m``
+    - ``set_shift``: the whole configuration of sets translated by ``U(-set_shift, set_shift)^m``
+      (so X_0 stays nonempty and bounded)
+    - ``graph``: ``None`` keeps the scenario's graph; ``"random_geometric"``, ``"erdos_renyi"``,
+      ``"ring"``, ``"path"``, ``"star"``, ``"complete"``, ``"ladder"`` draws a connected graph per
+      episode (fixed-graph scenarios only; ``graph_param`` is the radius or edge probability)
+    - ``min_separation``: smallest initial pair distance (default ``2 r`` with a collision law)
+    """
+
+    q0_range: float = 10.0
+    qd0_range: float = 0.0
+    set_shift: float = 0.0
+    graph: str | None = None
+    graph_param: float = 0.5
+    min_separation: float | None = None
+
+    def __post_init__(self) -> None:
+        positive("randomize.q0_range", self.q0_range)
+        positive("randomize.qd0_range", self.qd0_range, strict=False)
+        positive("randomize.set_shift", self.set_shift, strict=False)
+        if self.graph not in RANDOM_GRAPHS:
+            raise ValueError(
+                f"randomize.graph must be one of {list(RANDOM_GRAPHS)}, got {self.graph!r}"
+            )
+        positive("randomize.graph_param", self.graph_param)
+        if self.min_separation is not None:
+            positive("randomize.min_separation", self.min_separation)
+
+
+RANDOM_GRAPHS = (
+    None,
+    "random_geometric",
+    "erdos_renyi",
+    "ring",
+    "path",
+    "star",
+    "complete",
+    "ladder",
+)
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Per-agent reward (README "Reward"): ``r_i = −dt·(x0·‖q_i‖_X0 + own·‖q_i‖_Xi +
+    nbr·mean_j∈N_i ‖q_i − q_j‖ + effort·‖a_i‖² + collision·#{j: ‖q_i − q_j‖ < r}) + dt·success·1[done_i]``,
+    then mixed ``(1 − global_mix)·r_i + global_mix·mean_j r_j``."""
+
+    x0: float = 1.0
+    own: float = 0.0
+    nbr: float = 0.5
+    effort: float = 0.01
+    collision: float = 10.0
+    success: float = 0.0
+    global_mix: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            positive(f"reward.{f.name}", getattr(self, f.name), strict=False)
+        if self.global_mix > 1:
+            raise ValueError(f"reward.global_mix must be in [0, 1], got {self.global_mix}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Every option of the environments (README "Options"), validated at construction."""
+
+    scenario: Any = "fixed"
+    randomize: Any = False
+    dt: float = 0.05
+    substeps: int = 5
+    max_cycles: int | None = None
+    tau_max: float = 20.0
+    reward: Any = None
+    neighbor_slots: int | None = None
+    sensed_slots: int | None = None
+    sensing_radius: float | None = None
+    terminate_on_collision: bool = False
+    state_bound: float = 1e3
+    eps: float = 0.05
+    safety_radius: float | None = None
+
+    @staticmethod
+    def from_options(**options: Any) -> EnvConfig:
+        names = {f.name for f in fields(EnvConfig)}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise ValueError(f"unknown option(s) {unknown}; valid options are {sorted(names)}")
+        return EnvConfig(**options)
+
+
+def _resolve(cfg: EnvConfig) -> dict[str, Any]:
+    """Checked, defaulted option values plus the scenario object."""
+    sc: Scenario = make_scenario(cfg.scenario)
+    law = sc.law
+    out: dict[str, Any] = {"scenario": sc, "law": law}
+    out["dt"] = positive("dt", cfg.dt)
+    out["substeps"] = positive_int("substeps", cfg.substeps)
+    out["max_cycles"] = (
+        max(1, int(round(sc.t_final / out["dt"])))
+        if cfg.max_cycles is None
+        else positive_int("max_cycles", cfg.max_cycles)
+    )
+    out["tau_max"] = positive("tau_max", cfg.tau_max)
+    rw = cfg.reward
+    out["reward"] = (
+        RewardWeights()
+        if rw is None
+        else rw
+        if isinstance(rw, RewardWeights)
+        else RewardWeights(**rw)
+    )
+    rz = cfg.randomize
+    if rz is False or rz is None:
+        out["randomize"] = None
+    elif rz is True:
+        out["randomize"] = Randomization()
+    elif isinstance(rz, Randomization):
+        out["randomize"] = rz
+    elif isinstance(rz, dict):
+        out["randomize"] = Randomization(**rz)
+    else:
+        raise ValueError(f"randomize must be a bool, a dict or a Randomization, got {rz!r}")
+    if (
+        out["randomize"] is not None
+        and out["randomize"].graph is not None
+        and not sc.graph.is_fixed
+    ):
+        raise ValueError(
+            "randomize.graph needs a fixed-graph scenario; "
+            f"{sc.name!r} switches graphs: set randomize.graph=None"
+        )
+    law_R = getattr(law, "R", None)
+    R = cfg.sensing_radius if cfg.sensing_radius is not None else law_R
+    out["R"] = None if R is None else positive("sensing_radius", R)
+    r = cfg.safety_radius if cfg.safety_radius is not None else getattr(law, "r", None)
+    out["r"] = None if r is None else positive("safety_radius", r)
+    n = sc.n
+    if cfg.neighbor_slots is None:
+        if out["randomize"] is not None and out["randomize"].graph is not None:
+            out["K"] = n - 1
+        else:
+            modes = sc.graph.graphs if hasattr(sc.graph, "graphs") else [sc.graph]
+            out["K"] = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
+    else:
+        out["K"] = positive_int("neighbor_slots", cfg.neighbor_slots, minimum=0)
+    if cfg.sensed_slots is None:
+        out["S"] = 0 if out["R"] is None else n - 1
+    else:
+        out["S"] = positive_int("sensed_slots", cfg.sensed_slots, minimum=0)
+        if out["S"] > 0 and out["R"] is None:
+            raise ValueError(
+                "sensed_slots > 0 needs a sensing_radius (the scenario's law has no R)"
+            )
+    if not isinstance(cfg.terminate_on_collision, bool):
+        raise ValueError(
+            f"terminate_on_collision must be a bool, got {cfg.terminate_on_collision!r}"
+        )
+    if cfg.terminate_on_collision and out["r"] is None:
+        raise ValueError(
+            "terminate_on_collision=True needs a safety_radius (the scenario's law has no r)"
+        )
+    out["state_bound"] = positive("state_bound", cfg.state_bound)
+    out["eps"] = positive("eps", cfg.eps)
+    return out
+
+
+# --------------------------------------------------------------------------- layout
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Where each field sits in an agent's observation vector."""
+
+    m: int
+    K: int
+    S: int
+    p: int
+
+    @property
+    def nbr_width(self) -> int:
+        return 2 * self.m + 2
+
+    @property
+    def size(self) -> int:
+        return 3 * self.m + self.K * self.nbr_width + self.S * (self.m + 1) + self.p
+
+    def slices(self) -> dict[str, slice]:
+        m, K, S = self.m, self.K, self.S
+        a = 3 * m
+        b = a + K * self.nbr_width
+        c = b + S * (m + 1)
+        return {
+            "q": slice(0, m),
+            "qd": slice(m, 2 * m),
+            "offset": slice(2 * m, 3 * m),
+            "nbr": slice(a, b),
+            "sensed": slice(b, c),
+            "params": slice(c, c + self.p),
+        }
+
+    def decode(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Split observations ``(..., size)`` into named fields (float64)."""
+        o = np.asarray(obs, dtype=np.float64)
+        sl = self.slices()
+        m = self.m
+        nbr = o[..., sl["nbr"]].reshape(o.shape[:-1] + (self.K, self.nbr_width))
+        sen = o[..., sl["sensed"]].reshape(o.shape[:-1] + (self.S, m + 1))
+        return {
+            "q": o[..., sl["q"]],
+            "qd": o[..., sl["qd"]],
+            "offset": o[..., sl["offset"]],
+            "nbr_rel": nbr[..., :m],
+            "nbr_rel_vel": nbr[..., m : 2 * m],
+            "nbr_weight": nbr[..., 2 * m],
+            "nbr_mask": nbr[..., 2 * m + 1] > 0.5,
+            "sensed_rel": sen[..., :m],
+            "sensed_mask": sen[..., m] > 0.5,
+            "params": o[..., sl["params"]],
+        }
+
+    def table(self) -> list[tuple[str, int]]:
+        return [
+            ("q", self.m),
+            ("qd", self.m),
+            ("offset", self.m),
+            (f"nbr x{self.K}: rel, rel_vel, weight, mask", self.K * self.nbr_width),
+            (f"sensed x{self.S}: rel, mask", self.S * (self.m + 1)),
+            ("params", self.p),
+        ]
+
+
+# --------------------------------------------------------------------------- core
+
+
+@dataclass
+class StepInfo:
+    """Per-env, per-agent arrays reported in ``info``."""
+
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class BatchCore:
+    """``num_envs`` environments of one configuration, stepped together."""
+
+    def __init__(self, config: EnvConfig | None = None, num_envs: int = 1, **options: Any) -> None:
+        self.config = config if config is not None else EnvConfig.from_options(**options)
+        o = _resolve(self.config)
+        self.opts = o
+        self.scenario: Scenario = o["scenario"]
+        self.law: ctl.Law | None = o["law"]
+        self.num_envs = positive_int("num_envs", num_envs)
+        sc = self.scenario
+        self.n, self.m = sc.n, sc.m
+        self.dt, self.substeps, self.max_cycles = o["dt"], o["substeps"], o["max_cycles"]
+        self.tau_max = o["tau_max"]
+        self.reward_w: RewardWeights = o["reward"]
+        self.rand: Randomization | None = o["randomize"]
+        self.R, self.r = o["R"], o["r"]
+        self.eps, self.state_bound = o["eps"], o["state_bound"]
+        self.model = sc.dynamics
+        self.params = self.model.params(self.n)
+        self.layout = ObsLayout(self.m, o["K"], o["S"], self.params.shape[-1])
+        self.x0 = sc.x0() or sc.hull_x0()
+        self.core = sc.core()
+        E, n, m = self.num_envs, self.n, self.m
+        self.q = np.zeros((E, n, m))
+        self.qd = np.zeros((E, n, m))
+        self.t = np.zeros(E)
+        self.steps = np.zeros(E, dtype=np.int64)
+        self.shift = np.zeros((E, 1, m))
+        self.A_env: np.ndarray | None = None  # (E, n, n) per-episode graphs
+        self.rngs = [np.random.default_rng() for _ in range(E)]
+        self._eye = np.eye(n, dtype=bool)
+
+    # -- time-varying pieces
+    def adjacency(self) -> np.ndarray:
+        """Current ``(E, n, n)`` adjacency (graph at each env's time)."""
+        if self.A_env is not None:
+            return self.A_env
+        g = self.scenario.graph
+        if g.is_fixed:
+            return np.broadcast_to(g.adjacency(0.0), (self.num_envs, self.n, self.n))
+        if hasattr(g, "mode"):
+            return g.adjacency(self.t + 1e-9 * self.dt)
+        return np.stack([g.adjacency(float(ti)) for ti in self.t])  # continuously varying weights
+
+    def offset(self, q: np.ndarray) -> np.ndarray:
+        return (
+            self.scenario.sets.offset(q - self.shift)
+            if self.rand is not None
+            else self.scenario.sets.offset(q)
+        )
+
+    # -- reset
+    def seed(self, seeds: list[int | None]) -> None:
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+
+    def reset(self, idx: np.ndarray | None = None, seeds: list[int | None] | None = None) -> None:
+        """Start new episodes in envs ``idx`` (all by default), optionally reseeding them."""
+        idx = np.arange(self.num_envs) if idx is None else np.asarray(idx)
+        if seeds is not None:
+            for i, s in zip(idx, seeds):
+                if s is not None:
+                    self.rngs[i] = np.random.default_rng(s)
+        sc = self.scenario
+        if self.rand is None:
+            self.q[idx] = sc.q0
+            self.qd[idx] = sc.qd0
+        else:
+            self._sample(idx)
+        self.t[idx] = 0.0
+        self.steps[idx] = 0
+
+    def _sample(self, idx: np.ndarray) -> None:
+        rz = self.rand
+        n, m = self.n, self.m
+        min_sep = rz.min_separation
+        if (
+            min_sep is None
+            and self.r is not None
+            and self.law is not None
+            and self.law.avoids_collisions
+        ):
+            min_sep = 2.0 * self.r
+        for e in idx:  # reset only: per-env generators keep seeding exact
+            rng = self.rngs[e]
+            shift = (
+                rng.uniform(-rz.set_shift, rz.set_shift, (1, m))
+                if rz.set_shift > 0
+                else np.zeros((1, m))
+            )
+            for _ in range(1000):
+                q = shift + rng.uniform(-rz.q0_range, rz.q0_range, (n, m))
+                if min_sep is None or mt.min_pair_distance(q) > min_sep:
+                    break
+            else:
+                raise ValueError(
+                    f"randomize: could not place {n} agents {min_sep} apart in "
+                    f"[-{rz.q0_range}, {rz.q0_range}]^{m}: raise q0_range"
+                )
+            self.q[e] = q
+            self.qd[e] = (
+                rng.uniform(-rz.qd0_range, rz.qd0_range, (n, m)) if rz.qd0_range > 0 else 0.0
+            )
+            self.shift[e] = shift
+            if rz.graph is not None:
+                if self.A_env is None:
+                    self.A_env = np.broadcast_to(
+                        self.scenario.graph.adjacency(0.0), (self.num_envs, n, n)
+                    ).copy()
+                self.A_env[e] = _random_graph(rz.graph, n, rz.graph_param, rng).A
+
+    # -- observation
+    def observe(self, A: np.ndarray | None = None) -> np.ndarray:
+        """Observations ``(E, n, obs_size)`` float32 (layout in the module docstring)."""
+        E, n, m = self.num_envs, self.n, self.m
+        L = self.layout
+        A = self.adjacency() if A is None else A
+        out = np.zeros((E, n, L.size), dtype=np.float64)
+        sl = L.slices()
+        out[..., sl["q"]] = self.q
+        out[..., sl["qd"]] = self.qd
+        out[..., sl["offset"]] = self.offset(self.q)
+        rel = ctl.pair_offsets(self.q)  # (E, n, n, m)
+        if L.K:
+            mask = A > 0
+            order = np.argsort(~mask, axis=-1, kind="stable")[
+                ..., : L.K
+            ]  # neighbours first, by index
+            take = lambda a: np.take_along_axis(
+                a, order[..., None] if a.ndim == 4 else order, axis=2
+            )  # noqa: E731
+            relv = ctl.pair_offsets(self.qd)
+            nb = np.zeros((E, n, L.K, L.nbr_width))
+            mk = take(mask)
+            nb[..., :m] = take(rel) * mk[..., None]
+            nb[..., m : 2 * m] = take(relv) * mk[..., None]
+            nb[..., 2 * m] = take(A)
+            nb[..., 2 * m + 1] = mk
+            out[..., sl["nbr"]] = nb.reshape(E, n, -1)
+        if L.S:
+            d2 = np.einsum("eijm,eijm->eij", rel, rel)
+            d2 = np.where(self._eye, np.inf, d2)
+            order = np.argsort(d2, axis=-1, kind="stable")[..., : L.S]
+            near = np.take_along_axis(d2, order, axis=2) < self.R**2
+            se = np.zeros((E, n, L.S, m + 1))
+            se[..., :m] = np.take_along_axis(rel, order[..., None], axis=2) * near[..., None]
+            se[..., m] = near
+            out[..., sl["sensed"]] = se.reshape(E, n, -1)
+        if L.p:
+            out[..., sl["params"]] = self.params
+        return out.astype(np.float32)
+
+    # -- step
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Apply normalized actions ``(E, n, m)`` in ``[-1, 1]`` (τ = τ_max·a) for one control
+        period. Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``."""
+        a = np.asarray(action, dtype=np.float64)
+        clipped = np.any(np.abs(a) > 1.0, axis=-1)
+        a = np.clip(a, -1.0, 1.0)
+        tau = self.tau_max * a
+        A = self.adjacency()
+        q, qd = self.q, self.qd
+        h = self.dt / self.substeps
+        min_d = np.full(self.num_envs, np.inf)
+        for _ in range(self.substeps):
+            q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
+            if self.r is not None:
+                min_d = np.minimum(min_d, segment_min_pair_distance(q, q_new))
+            q, qd = q_new, qd_new
+        bad = ~(np.isfinite(q).all((-1, -2)) & np.isfinite(qd).all((-1, -2)))
+        bad |= (np.abs(q).max((-1, -2)) > self.state_bound) | (
+            np.abs(qd).max((-1, -2)) > self.state_bound
+        )
+        if np.any(bad):  # keep the last finite state: never a NaN observation
+            q = np.where(bad[:, None, None], self.q, q)
+            qd = np.where(bad[:, None, None], self.qd, qd)
+        self.q, self.qd = q, qd
+        self.t = self.t + self.dt
+        self.steps = self.steps + 1
+        A_new = self.adjacency()
+        obs = self.observe(A_new)
+        reward, info = self.reward(a, A, min_d)
+        info["clipped"] = clipped
+        info["diverged"] = bad
+        collided_env = info["collided"].any(-1)
+        terminated = bad | (
+            collided_env if self.config.terminate_on_collision else np.zeros_like(bad)
+        )
+        truncated = (self.steps >= self.max_cycles) & ~terminated
+        return obs, reward, terminated, truncated, info
+
+    def reward(
+        self, a: np.ndarray, A: np.ndarray, min_d_env: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reward terms and metrics per agent ``(E, n)`` (see :class:`RewardWeights`)."""
+        w = self.reward_w
+        q = self.q
+        d0 = mt.dist_to_x0(q, self.x0, self.shift if self.rand is not None else None)
+        own = np.sqrt(np.einsum("...m,...m->...", self.offset(q), self.offset(q)))
+        rel = ctl.pair_offsets(q)
+        dist = np.sqrt(np.einsum("eijm,eijm->eij", rel, rel))
+        mask = A > 0
+        deg = mask.sum(-1)
+        nbr = np.where(deg > 0, (dist * mask).sum(-1) / np.maximum(deg, 1), 0.0)
+        dist_off = np.where(self._eye, np.inf, dist)
+        min_pair_i = dist_off.min(-1)
+        if self.r is not None:
+            n_col = (dist_off < self.r).sum(-1)
+            collided = n_col > 0
+            collided |= (min_d_env < self.r)[:, None] & (min_pair_i < 2 * self.r)
+        else:
+            n_col = np.zeros_like(deg)
+            collided = np.zeros(deg.shape, dtype=bool)
+        effort = np.einsum("...m,...m->...", a, a)
+        spread = dist.max(-1)
+        success = (d0 < self.eps) & (spread < self.eps)
+        terms = {
+            "r_x0": -w.x0 * d0,
+            "r_own": -w.own * own,
+            "r_nbr": -w.nbr * nbr,
+            "r_effort": -w.effort * effort,
+            "r_collision": -w.collision * n_col,
+            "r_success": w.success * success,
+        }
+        r = self.dt * sum(terms.values())
+        if w.global_mix > 0:
+            r = (1 - w.global_mix) * r + w.global_mix * r.mean(-1, keepdims=True)
+        info = {
+            **{k: self.dt * v for k, v in terms.items()},
+            "dist_to_x0": d0,
+            "dist_to_own_set": own,
+            "min_pair_dist": min_pair_i,
+            "collided": collided,
+            "at_target": success,
+            "speed": mt.speeds(self.qd),
+        }
+        return r, info
+
+    # -- state for centralized critics
+    def state(self) -> np.ndarray:
+        """Global state ``(E, n·(2m) + n·m)``: all q, q̇ and offsets, float32."""
+        return np.concatenate(
+            [
+                self.q.reshape(self.num_envs, -1),
+                self.qd.reshape(self.num_envs, -1),
+                self.offset(self.q).reshape(self.num_envs, -1),
+            ],
+            -1,
+        ).astype(np.float32)
+
+    @property
+    def state_size(self) -> int:
+        return 3 * self.n * self.m
+
+    def expert_action(self, law: ctl.Law | None = None) -> np.ndarray:
+        """The law's full-state torque as a normalized action ``(E, n, m)`` (reference for the
+        decentralized expert; the expert policy in ``baselines`` works from observations)."""
+        law = law or self.law
+        tau = law(self.q, self.qd, self.offset(self.q), self.adjacency(), self.model)
+        return np.clip(tau / self.tau_max, -1.0, 1.0)
+
+    def options_dict(self) -> dict[str, Any]:
+        d = asdict(self.config)
+        d["scenario"] = self.scenario.name
+        return d
+
+
+def segment_min_pair_distance(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Smallest pair distance over a substep with positions moving linearly from ``q0`` to
+    ``q1`` (continuous collision detection: two agents cannot pass through each other unseen).
+    ``(E, n, m) -> (E,)``."""
+    d0 = ctl.pair_offsets(q0)
+    d1 = ctl.pair_offsets(q1)
+    dd = d1 - d0
+    a = np.einsum("...m,...m->...", dd, dd)
+    b = np.einsum("...m,...m->...", d0, dd)
+    s = np.clip(np.where(a > 0, -b / np.where(a > 0, a, 1.0), 0.0), 0.0, 1.0)
+    closest = d0 + s[..., None] * dd
+    dist2 = np.einsum("...m,...m->...", closest, closest)
+    n = q0.shape[-2]
+    dist2 = np.where(np.eye(n, dtype=bool), np.inf, dist2)
+    return np.sqrt(dist2.min(axis=(-1, -2)))
+
+
+def _random_graph(kind: str, n: int, param: float, rng: np.random.Generator) -> gr.Graph:
+    if kind == "random_geometric":
+        return gr.random_geometric(n, param, rng=rng, connected=True)
+    if kind == "erdos_renyi":
+        return gr.erdos_renyi(n, param, rng=rng, connected=True)
+    if kind == "ladder":
+        return gr.ladder(n)
+    if kind == "star":
+        return gr.star(n, center=int(rng.integers(n)))
+    perm = rng.permutation(n)
+    g = {"ring": gr.ring, "path": gr.path, "complete": gr.complete}[kind](n)
+    return gr.from_adjacency(g.A[np.ix_(perm, perm)])
+
+
+__all__ = [
+    "BatchCore",
+    "EnvConfig",
+    "ObsLayout",
+    "Randomization",
+    "RewardWeights",
+    "segment_min_pair_distance",
+]

@@ -1,0 +1,264 @@
+"""The paper's control laws as pure batched functions (SPEC §4).
+
+Every law is one function of four *terms* — own velocity ``qd``, set offset
+``e = q − P_X(q)``, disagreement ``Σ_j a_ij (q_i − q_j)`` and avoidance
+``Σ_j ∂V_ij/∂q_i`` — so the same code serves the full-state simulator
+(:meth:`Law.__call__`) and a decentralized agent that only has its own slots
+(:meth:`Law.local`). Shapes: ``(..., n, m)`` for agent arrays, ``(..., n, n)`` for ``A``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ._validate import positive
+
+# ---------------------------------------------------------------------------- terms
+
+
+def disagreement(q: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``Σ_j a_ij (q_i − q_j) = deg_i q_i − (A q)_i`` (control1, Laplacian term)."""
+    return A.sum(-1)[..., None] * q - A @ q
+
+
+def disagreement_local(rel: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The disagreement of one agent from its neighbour slots: ``rel (..., K, m) = q_i − q_j``,
+    ``w (..., K) = a_ij`` (zero in empty slots)."""
+    return np.einsum("...k,...km->...m", w, rel)
+
+
+def _barrier_factor(s: np.ndarray, R: float, r: float) -> np.ndarray:
+    """``4(R² − r²)(s − R²)/(s − r²)³`` for ``s < R²``, else 0 (control3's ``∂V_ij/∂q_i / (q_i − q_j)``).
+
+    ``s`` at or below ``r²`` (a collision, excluded by Theorem 3) is clamped just above ``r²`` so
+    the force stays repulsive and finite instead of flipping sign.
+    """
+    R2, r2 = R * R, r * r
+    sc = np.maximum(s, r2 * (1.0 + 1e-9) + 1e-300)
+    f = 4.0 * (R2 - r2) * (sc - R2) / (sc - r2) ** 3
+    return np.where(s < R2, f, 0.0)
+
+
+def barrier_potential(s: np.ndarray, R: float, r: float) -> np.ndarray:
+    """``V_ij = ((s − R²)/(s − r²))²`` for ``r² < s < R²``, 0 for ``s ≥ R²``, ``inf`` for ``s ≤ r²``."""
+    R2, r2 = R * R, r * r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = ((s - R2) / (s - r2)) ** 2
+    return np.where(s >= R2, 0.0, np.where(s <= r2, np.inf, v))
+
+
+def avoidance(rel: np.ndarray, R: float, r: float, mask: np.ndarray | None = None) -> np.ndarray:
+    """``Σ_j ∂V_ij/∂q_i`` from relative positions ``rel (..., K, m) = q_i − q_j`` of sensed agents
+    (control3). Slots with ``mask == False`` are ignored; only pairs within ``R`` contribute."""
+    s = np.einsum("...km,...km->...k", rel, rel)
+    f = _barrier_factor(s, R, r)
+    if mask is not None:
+        f = np.where(mask, f, 0.0)
+    return np.einsum("...k,...km->...m", f, rel)
+
+
+def pair_offsets(q: np.ndarray) -> np.ndarray:
+    """All relative positions ``q_i − q_j``: ``(..., n, n, m)``."""
+    return q[..., :, None, :] - q[..., None, :, :]
+
+
+def avoidance_full(q: np.ndarray, R: float, r: float) -> np.ndarray:
+    """``Σ_{j≠i} ∂V_ij/∂q_i`` for every agent from the full state (the diagonal ``rel = 0`` adds 0)."""
+    return avoidance(pair_offsets(q), R, r)
+
+
+# ---------------------------------------------------------------------------- laws
+
+
+@dataclass(frozen=True)
+class Law:
+    """A control law: gains plus :meth:`from_terms`, its single implementation."""
+
+    k: float = 1.0
+    name: ClassVar[str] = "law"
+    equation: ClassVar[str] = ""
+    needs_model: ClassVar[bool] = False
+    avoids_collisions: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        positive("k", self.k)
+
+    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(
+        self, q: np.ndarray, qd: np.ndarray, offset: np.ndarray, A: np.ndarray, model: Any = None
+    ) -> np.ndarray:
+        """``τ`` for every agent from the full state ``(..., n, m)``."""
+        avoid = self.avoid_full(q) if self.avoids_collisions else None
+        M = Cqd = None
+        if self.needs_model:
+            if model is None:
+                raise ValueError(f"{self.name} needs the agents' model: pass model=")
+            M, Cqd = model.M(q), model.Cqd(q, qd)
+        return self.from_terms(qd, offset, disagreement(q, A), avoid, M, Cqd)
+
+    def local(
+        self,
+        qd: np.ndarray,
+        offset: np.ndarray,
+        rel_nbr: np.ndarray,
+        w_nbr: np.ndarray,
+        rel_sensed: np.ndarray | None = None,
+        sensed_mask: np.ndarray | None = None,
+        M: np.ndarray | None = None,
+        Cqd: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """``τ_i`` from agent i's own data only (SPEC §6): ``qd, offset (..., m)``, neighbour slots
+        ``rel_nbr (..., K, m)``, ``w_nbr (..., K)``, sensed slots ``rel_sensed (..., S, m)``."""
+        avoid = None
+        if self.avoids_collisions:
+            avoid = avoidance(rel_sensed, self.R, self.r, sensed_mask)  # type: ignore[attr-defined]
+        return self.from_terms(qd, offset, disagreement_local(rel_nbr, w_nbr), avoid, M, Cqd)
+
+    def avoid_full(self, q: np.ndarray) -> np.ndarray:
+        return avoidance_full(q, self.R, self.r)  # type: ignore[attr-defined]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": self.name, **asdict(self)}
+
+
+@dataclass(frozen=True)
+class SetAggregation(Law):
+    """control1: ``τ_i = −k q̇_i − (q_i − P_Xi(q_i)) − Σ_j a_ij (q_i − q_j)`` (Theorem 1)."""
+
+    name: ClassVar[str] = "control1"
+    equation: ClassVar[str] = "tau_i = -k qd_i - (q_i - P_Xi(q_i)) - sum_j a_ij (q_i - q_j)"
+
+    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+        return -self.k * qd - offset - disagree
+
+
+@dataclass(frozen=True)
+class ModelBased(Law):
+    """control2: ``τ_i = C_i q̇_i − M_i [k q̇_i + (q_i − P_Xi(q_i)) + Σ_j a_ij(t)(q_i − q_j)]``
+    (Proposition 1 / Theorem 2, switching graphs)."""
+
+    k: float = 5.0
+    name: ClassVar[str] = "control2"
+    equation: ClassVar[str] = (
+        "tau_i = C_i qd_i - M_i [k qd_i + (q_i - P_Xi(q_i)) + sum_j a_ij(t)(q_i - q_j)]"
+    )
+    needs_model: ClassVar[bool] = True
+
+    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+        if M is None or Cqd is None:
+            raise ValueError("control2 needs the agent's own M and C q̇: pass M= and Cqd=")
+        v = self.k * qd + offset + disagree
+        return Cqd - np.einsum("...ij,...j->...i", M, v)
+
+    def check_gain(self, n: int, a_max: float) -> bool:
+        """Warn when ``k ≤ 2 + (n − 1) a^*/2``, the sufficient condition of Proposition 1."""
+        bound = 2.0 + (n - 1) * a_max / 2.0
+        if self.k <= bound:
+            warnings.warn(
+                f"control2 gain k={self.k} is below the sufficient condition of Proposition 1 "
+                f"(k > 2 + (n-1)a*/2 = {bound:g} for n={n}, a*={a_max:g}); convergence is not "
+                "guaranteed by the theory (the paper's own simulation uses k=5 with n=8)",
+                UserWarning,
+                stacklevel=2,
+            )
+            return False
+        return True
+
+
+@dataclass(frozen=True)
+class CollisionAvoiding(Law):
+    """control3: control1 minus ``Σ_{j≠i} ∂V_ij/∂q_i`` over agents within ``R`` (Theorem 3)."""
+
+    R: float = 2.0
+    r: float = 0.2
+    name: ClassVar[str] = "control3"
+    equation: ClassVar[str] = (
+        "tau_i = -k qd_i - (q_i - P_Xi(q_i)) - sum_j a_ij (q_i - q_j) - sum_{j!=i} dV_ij/dq_i"
+    )
+    avoids_collisions: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive("r", self.r)
+        positive("R", self.R)
+        if not self.R > self.r:
+            raise ValueError(
+                f"R must be > r (sensing radius above safety radius), got R={self.R}, r={self.r}"
+            )
+
+    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+        if avoid is None:
+            raise ValueError("control3 needs the avoidance term: pass avoid=")
+        return -self.k * qd - offset - disagree - avoid
+
+
+LAWS: dict[str, type[Law]] = {
+    "control1": SetAggregation,
+    "control2": ModelBased,
+    "control3": CollisionAvoiding,
+}
+
+
+def law_from_dict(d: dict[str, Any] | str) -> Law:
+    """``{"type": "control3", "k": 1, "R": 2, "r": 0.2}`` (or just the name) -> a law."""
+    if isinstance(d, str):
+        d = {"type": d}
+    d = dict(d)
+    kind = d.pop("type", None)
+    if kind not in LAWS:
+        raise ValueError(f"law type must be one of {list(LAWS)}, got {kind!r}")
+    return LAWS[kind](**d)
+
+
+# ---------------------------------------------------------------------------- Lyapunov, bounds
+
+
+def lyapunov(
+    q: np.ndarray,
+    qd: np.ndarray,
+    offset: np.ndarray,
+    A: np.ndarray,
+    model: Any,
+    law: Law | None = None,
+) -> np.ndarray:
+    """Theorem 1's ``V = ½Σ q̇ᵀMq̇ + ¼ΣΣ a_ij‖q_i − q_j‖² + ½Σ‖q_i − P_Xi(q_i)‖²``; with a
+    collision-avoiding law, Theorem 3's ``V`` adds ``½ΣΣ V_ij``. Returns shape ``(...)``."""
+    kinetic = model.energy(q, qd).sum(-1)
+    rel = pair_offsets(q)
+    s = np.einsum("...ijm,...ijm->...ij", rel, rel)
+    v = kinetic + 0.25 * (A * s).sum((-1, -2)) + 0.5 * np.einsum("...im,...im->...", offset, offset)
+    if law is not None and law.avoids_collisions:
+        n = q.shape[-2]
+        off = ~np.eye(n, dtype=bool)
+        pot = np.where(off, barrier_potential(s, law.R, law.r), 0.0)  # type: ignore[attr-defined]
+        v = v + 0.5 * pot.sum((-1, -2))
+    return v
+
+
+def bound_b_star(rho: float, lambda2: float, V0: float) -> float:
+    """Theorem 3's ultimate bound ``B* = ρ(√2 + 2/√λ₂)√V(t0)`` on ``limsup ‖q_i‖_X0``."""
+    return float(rho * (np.sqrt(2.0) + 2.0 / np.sqrt(lambda2)) * np.sqrt(V0))
+
+
+__all__ = [
+    "LAWS",
+    "CollisionAvoiding",
+    "Law",
+    "ModelBased",
+    "SetAggregation",
+    "avoidance",
+    "avoidance_full",
+    "barrier_potential",
+    "bound_b_star",
+    "disagreement",
+    "disagreement_local",
+    "law_from_dict",
+    "lyapunov",
+    "pair_offsets",
+]

@@ -1,0 +1,114 @@
+"""Metrics of states and trajectories, batched: distance to X_0 and to the own set, pair
+spread (consensus), smallest pair distance (safety), speeds, V(t), time to reach ε."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import control as ctl
+
+
+def _pair_sq(q: np.ndarray) -> np.ndarray:
+    rel = ctl.pair_offsets(q)
+    return np.einsum("...ijm,...ijm->...ij", rel, rel)
+
+
+def min_pair_distance(q: np.ndarray) -> np.ndarray:
+    """Smallest ``‖q_i − q_j‖`` over pairs ``i ≠ j``: ``(..., n, m) -> (...)`` (``inf`` for n = 1)."""
+    n = q.shape[-2]
+    if n < 2:
+        return np.full(q.shape[:-2], np.inf)
+    s = _pair_sq(q) + np.where(np.eye(n, dtype=bool), np.inf, 0.0)
+    return np.sqrt(s.min(axis=(-1, -2)))
+
+
+def max_pair_distance(q: np.ndarray) -> np.ndarray:
+    """Largest ``‖q_i − q_j‖`` (0 at consensus): ``(..., n, m) -> (...)``."""
+    return np.sqrt(_pair_sq(q).max(axis=(-1, -2)))
+
+
+def dist_to_sets(q: np.ndarray, sets: Any, shift: np.ndarray | None = None) -> np.ndarray:
+    """``‖q_i‖_{X_i}`` per agent ``(..., n)``."""
+    off = sets.offset(q if shift is None else q - shift)
+    return np.sqrt(np.einsum("...m,...m->...", off, off))
+
+
+def dist_to_x0(q: np.ndarray, x0: Any, shift: np.ndarray | None = None) -> np.ndarray:
+    """``‖q_i‖_{X_0}`` per agent ``(..., n)``; ``shift`` translates X_0 (per env)."""
+    return x0.distance(q if shift is None else q - shift)
+
+
+def speeds(qd: np.ndarray) -> np.ndarray:
+    """``‖q̇_i‖`` per agent ``(..., n)``."""
+    return np.sqrt(np.einsum("...m,...m->...", qd, qd))
+
+
+def time_to_eps(t: np.ndarray, value: np.ndarray, eps: float) -> float:
+    """First time after which ``value(t) <= eps`` holds to the end (``nan`` if never)."""
+    above = np.asarray(value) > eps
+    if above[-1]:
+        return float("nan")
+    idx = np.flatnonzero(above)
+    return float(t[0] if idx.size == 0 else t[min(idx[-1] + 1, len(t) - 1)])
+
+
+def lyapunov_series(roll: Any) -> np.ndarray:
+    """V(t) of a rollout (Theorem 1; with control3, Theorem 3's V)."""
+    sc = roll.scenario
+    return ctl.lyapunov(roll.q, roll.qd, sc.sets.offset(roll.q), roll.A, sc.dynamics, roll.law)
+
+
+def rollout_metrics(roll: Any, eps: float = 0.05) -> dict[str, Any]:
+    """The summary written to ``metrics.json`` (issue 2 §9)."""
+    sc = roll.scenario
+    x0 = sc.x0()
+    q_f, qd_f = roll.q[-1], roll.qd[-1]
+    own = dist_to_sets(roll.q, sc.sets)
+    pair_max = max_pair_distance(roll.q)
+    pair_min = min_pair_distance(roll.q)
+    out: dict[str, Any] = {
+        "scenario": sc.name,
+        "law": roll.law.to_dict(),
+        "method": roll.method,
+        "dt": roll.dt,
+        "control_dt": roll.control_dt,
+        "t_final": float(roll.t[-1]),
+        "q_final": q_f.tolist(),
+        "max_dist_to_own_set": float(own[-1].max()),
+        "max_pair_dist": float(pair_max[-1]),
+        "min_pair_dist": float(pair_min.min()),
+        "max_speed_final": float(speeds(qd_f).max()),
+        "time_pair_spread_below_eps": time_to_eps(roll.t, pair_max, eps),
+        "eps": eps,
+    }
+    if x0 is not None:
+        d0 = dist_to_x0(roll.q, x0).max(-1)
+        out["max_dist_to_X0"] = float(d0[-1])
+        out["time_to_X0_eps"] = time_to_eps(roll.t, np.maximum(d0, pair_max), eps)
+    else:
+        hull = sc.hull_x0()
+        out["max_dist_to_X0"] = None
+        out["max_dist_to_hull_X0"] = float(dist_to_x0(q_f, hull).max())
+    if roll.law.name in ("control1", "control3") and sc.graph.is_fixed and sc.sets.all_convex:
+        V = lyapunov_series(roll)
+        out["lyapunov_V0"] = float(V[0])
+        out["lyapunov_V_final"] = float(V[-1])
+        out["lyapunov_max_increase"] = float(max(0.0, np.max(np.diff(V)))) if V.size > 1 else 0.0
+    if roll.law.avoids_collisions:
+        out["safety_radius"] = roll.law.r
+        out["collided"] = bool(pair_min.min() <= roll.law.r)
+    return out
+
+
+__all__ = [
+    "dist_to_sets",
+    "dist_to_x0",
+    "lyapunov_series",
+    "max_pair_distance",
+    "min_pair_distance",
+    "rollout_metrics",
+    "speeds",
+    "time_to_eps",
+]

@@ -1,0 +1,336 @@
+"""The one batched core: state arrays ``(E, n, m)``, RK4 with the law evaluated at every
+stage (continuous feedback) or sampled and held (digital control), graph switches on step
+boundaries, step-size control near control3's barrier, and a ``solve_ivp`` reference mode."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import control as ctl
+from ._validate import choice, positive
+from .metrics import min_pair_distance
+
+# ------------------------------------------------------------------------------- core
+
+
+class Core:
+    """Scenario arrays made once: model, per-agent sets (with an optional per-env ``shift``),
+    graph. Every method is array in, array out, batched over ``(E, n, m)``."""
+
+    def __init__(self, model: Any, sets: Any, graph: Any, shift: np.ndarray | None = None) -> None:
+        self.model = model
+        self.sets = sets
+        self.graph = graph
+        self.shift = shift
+        self.n = graph.n
+        self.m = model.dim
+        self.graph_fixed = bool(getattr(graph, "is_fixed", True))
+        self._A0 = graph.adjacency(0.0) if self.graph_fixed else None
+        self._time_varying = (not self.graph_fixed) and not hasattr(graph, "mode")
+
+    # -- pieces
+    def offset(self, q: np.ndarray) -> np.ndarray:
+        """``q_i − P_Xi(q_i)`` for every agent (sets translated by ``shift`` if given)."""
+        if self.shift is None:
+            return self.sets.offset(q)
+        return self.sets.offset(q - self.shift)
+
+    def adjacency(self, t: float) -> np.ndarray:
+        return self._A0 if self._A0 is not None else self.graph.adjacency(t)
+
+    def tau(
+        self, law: ctl.Law, t: float, q: np.ndarray, qd: np.ndarray, A: np.ndarray | None = None
+    ):
+        """The law's torque at a state (full-state form)."""
+        return law(q, qd, self.offset(q), self.adjacency(t) if A is None else A, self.model)
+
+    # -- integrators
+    def rk4_hold(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float):
+        """One RK4 step of ``M q̈ + C q̇ = τ`` with ``τ`` held constant."""
+        acc = self.model.accel
+        k1v = acc(q, qd, tau)
+        k2x = qd + 0.5 * h * k1v
+        k2v = acc(q + 0.5 * h * qd, k2x, tau)
+        k3x = qd + 0.5 * h * k2v
+        k3v = acc(q + 0.5 * h * k2x, k3x, tau)
+        k4x = qd + h * k3v
+        k4v = acc(q + h * k3x, k4x, tau)
+        q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
+        qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+        return q_new, qd_new
+
+    def rk4_law(
+        self,
+        law: ctl.Law,
+        t: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        h: float,
+        A: np.ndarray | None = None,
+    ):
+        """One RK4 step with the law evaluated at each stage. ``A`` fixed over the step unless
+        the graph's weights vary continuously (then evaluated at the stage times)."""
+
+        def f(tt, x, v):
+            a = A if (A is not None and not self._time_varying) else self.adjacency(tt)
+            tau = law(x, v, self.offset(x), a, self.model)
+            return self.model.accel(x, v, tau)
+
+        k1v = f(t, q, qd)
+        k2x = qd + 0.5 * h * k1v
+        k2v = f(t + 0.5 * h, q + 0.5 * h * qd, k2x)
+        k3x = qd + 0.5 * h * k2v
+        k3v = f(t + 0.5 * h, q + 0.5 * h * k2x, k3x)
+        k4x = qd + h * k3v
+        k4v = f(t + h, q + h * k3x, k4x)
+        q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
+        qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+        return q_new, qd_new
+
+    def segments(self, t0: float, t1: float) -> list[tuple[float, float]]:
+        """``[t0, t1]`` split at the graph's switch instants (a switch lands on a step boundary)."""
+        if self.graph_fixed:
+            return [(t0, t1)]
+        tol = 1e-9 * max(1.0, abs(t1))
+        cuts = [
+            s for s in np.atleast_1d(self.graph.switch_times(t0, t1)) if t0 + tol < s < t1 - tol
+        ]
+        knots = [t0, *cuts, t1]
+        return list(zip(knots[:-1], knots[1:]))
+
+    def step_law(
+        self,
+        law: ctl.Law,
+        t: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        h: float,
+        barrier: tuple[float, float] | None = None,
+        tol: float = 1e-7,
+        max_halvings: int = 40,
+    ):
+        """Advance by ``h`` with continuous feedback, splitting at switches.
+
+        With ``barrier=(R, r)`` (control3), step-size control whenever a pair is within ``R``:
+        a substep is accepted only if step doubling agrees to ``tol`` and no pair gap
+        ``‖q_i − q_j‖ − r`` shrinks by more than half, so the barrier cannot be jumped
+        (SPEC §7). Returns ``(q, qd, n_substeps)``."""
+        n_sub = 0
+        for a, b in self.segments(t, t + h):
+            A = self.adjacency(0.5 * (a + b))
+            tt, sub, halvings = a, b - a, 0
+            end_tol = 1e-12 * max(1.0, abs(b))
+            while tt < b - end_tol:
+                hh = min(sub, b - tt)
+                g0 = None if barrier is None else min_pair_distance(q) - barrier[1]
+                if g0 is None or np.all(g0 + barrier[1] >= barrier[0]):
+                    qn, qdn = self.rk4_law(law, tt, q, qd, hh, A)
+                    ok = g0 is None or np.all(min_pair_distance(qn) - barrier[1] > 0.5 * g0)
+                else:
+                    q1, qd1 = self.rk4_law(law, tt, q, qd, hh, A)
+                    qm, qdm = self.rk4_law(law, tt, q, qd, 0.5 * hh, A)
+                    qn, qdn = self.rk4_law(law, tt + 0.5 * hh, qm, qdm, 0.5 * hh, A)
+                    err = np.max(np.abs(q1 - qn)) + hh * np.max(np.abs(qd1 - qdn))
+                    ok = bool(
+                        np.isfinite(err)
+                        and err <= tol
+                        and np.all(min_pair_distance(qn) - barrier[1] > 0.5 * g0)
+                    )
+                if not ok and halvings < max_halvings:
+                    sub *= 0.5
+                    halvings += 1
+                    continue
+                q, qd, tt = qn, qdn, tt + hh
+                n_sub += 1
+                if halvings:  # grow back after a successful small step
+                    sub *= 2.0
+                    halvings -= 1
+        return q, qd, n_sub
+
+    def step_hold(
+        self, tau: np.ndarray, q: np.ndarray, qd: np.ndarray, h: float, substeps: int = 1
+    ):
+        """Advance by ``h`` with ``τ`` held (zero-order hold), ``substeps`` RK4 steps."""
+        hh = h / substeps
+        for _ in range(substeps):
+            q, qd = self.rk4_hold(q, qd, tau, hh)
+        return q, qd
+
+
+# ------------------------------------------------------------------------------- simulate
+
+
+@dataclass
+class Rollout:
+    """A simulated trajectory: ``t (T,)``, ``q``/``qd``/``tau (T, n, m)``, ``A (T, n, n)``."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    A: np.ndarray
+    law: Any
+    scenario: Any
+    dt: float
+    control_dt: float | None
+    method: str
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def q_final(self) -> np.ndarray:
+        return self.q[-1]
+
+
+def simulate(
+    scenario: Any,
+    law: ctl.Law | None = None,
+    t_final: float | None = None,
+    dt: float | None = None,
+    control_dt: float | None = None,
+    method: str = "rk4",
+    record_dt: float | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    progress: bool = False,
+) -> Rollout:
+    """Simulate ``scenario`` under ``law`` (default: the scenario's).
+
+    ``method="rk4"``: fixed step ``dt``; the law is evaluated at every RK4 stage (continuous
+    feedback, the paper's setting) unless ``control_dt`` is given, then it is sampled every
+    ``control_dt`` and held (``control_dt`` must be a multiple of ``dt``). Collision-avoiding
+    laws get step-size control in continuous mode. ``method="solve_ivp"``: scipy DOP853 at
+    ``rtol``/``atol`` (reference). Records every ``record_dt`` (default ``max(dt, control_dt)``).
+    """
+    law = scenario.law if law is None else law
+    if law is None:
+        raise ValueError("law is None and the scenario has no default law: pass law=")
+    t_final = positive("t_final", scenario.t_final if t_final is None else t_final)
+    dt = positive("dt", scenario.dt if dt is None else dt)
+    choice("method", method, ("rk4", "solve_ivp"))
+    hold = control_dt is not None
+    if hold:
+        control_dt = positive("control_dt", control_dt)
+        ratio = control_dt / dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"control_dt={control_dt} must be a positive multiple of dt={dt}")
+    scenario.validate_for(law)
+    period = control_dt if hold else dt
+    record_dt = period if record_dt is None else positive("record_dt", record_dt)
+    rec_every = max(1, int(round(record_dt / period)))
+    n_steps = int(round(t_final / period))
+    core = scenario.core()
+    q = scenario.q0[None].astype(np.float64).copy()
+    qd = scenario.qd0[None].astype(np.float64).copy()
+    barrier = (law.R, law.r) if law.avoids_collisions else None
+
+    ts, qs, qds, taus, As = [], [], [], [], []
+
+    def record(t, q, qd, tau):
+        ts.append(t)
+        qs.append(q[0].copy())
+        qds.append(qd[0].copy())
+        taus.append(tau[0].copy())
+        As.append(np.broadcast_to(core.adjacency(t), (core.n, core.n)).copy())
+
+    bar = _progress(n_steps, progress, getattr(scenario, "name", "simulate"))
+    n_sub_total = 0
+    if method == "solve_ivp":
+        from scipy.integrate import solve_ivp
+
+        n, m = core.n, core.m
+
+        def unpack(y):
+            return y[: n * m].reshape(1, n, m), y[n * m :].reshape(1, n, m)
+
+        def rhs_law(tt, y, A):
+            x, v = unpack(y)
+            a = core.adjacency(tt) if core._time_varying else A
+            return np.concatenate(
+                [
+                    v.ravel(),
+                    core.model.accel(x, v, law(x, v, core.offset(x), a, core.model)).ravel(),
+                ]
+            )
+
+        t = 0.0
+        record(t, q, qd, core.tau(law, t, q, qd))
+        for step in range(n_steps):
+            t1 = (step + 1) * period
+            tau_h = core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period)) if hold else None
+            y = np.concatenate([q.ravel(), qd.ravel()])
+            for a, b in core.segments(t, t1):
+                A = core.adjacency(0.5 * (a + b))
+                if hold:
+                    fun = lambda tt, yy, tau_h=tau_h: np.concatenate(  # noqa: E731
+                        [unpack(yy)[1].ravel(), core.model.accel(*unpack(yy), tau_h).ravel()]
+                    )
+                else:
+                    fun = lambda tt, yy, A=A: rhs_law(tt, yy, A)  # noqa: E731
+                sol = solve_ivp(fun, (a, b), y, method="DOP853", rtol=rtol, atol=atol)
+                if not sol.success:
+                    raise RuntimeError(f"solve_ivp failed on [{a}, {b}]: {sol.message}")
+                y = sol.y[:, -1]
+            q, qd = unpack(y)
+            t = t1
+            if (step + 1) % rec_every == 0:
+                record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
+            bar.update(1)
+    else:
+        substeps = int(round(period / dt))
+        t = 0.0
+        tau = core.tau(law, t, q, qd, core.adjacency(0.5 * period))
+        record(t, q, qd, tau)
+        for step in range(n_steps):
+            t1 = (step + 1) * period
+            if hold:
+                # sample at t; graph switches land on control boundaries
+                tau = core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
+                q, qd = core.step_hold(tau, q, qd, period, substeps)
+            else:
+                q, qd, ns = core.step_law(law, t, q, qd, period, barrier)
+                n_sub_total += ns
+            t = t1
+            if (step + 1) % rec_every == 0:
+                if not hold:
+                    tau = core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
+                record(t, q, qd, tau)
+            if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+                raise FloatingPointError(
+                    f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
+                    f"(={control_dt}); SPEC §7: sample-and-hold of control1 on the arm needs k·dt·37 < 2"
+                )
+            bar.update(1)
+    bar.close()
+    return Rollout(
+        t=np.asarray(ts),
+        q=np.asarray(qs),
+        qd=np.asarray(qds),
+        tau=np.asarray(taus),
+        A=np.asarray(As),
+        law=law,
+        scenario=scenario,
+        dt=dt,
+        control_dt=control_dt,
+        method=method,
+        info={"substeps": n_sub_total},
+    )
+
+
+class _NoBar:
+    def update(self, k: int = 1) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def _progress(total: int, enabled: bool, desc: str):
+    if not enabled:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False, mininterval=0.5)
+
+
+__all__ = ["Core", "Rollout", "simulate"]
