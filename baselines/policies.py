@@ -51,11 +51,14 @@ class ExpertPolicy(Policy):
     """The paper's law (control1, control2 or control3) from each agent's observation alone.
 
     ``law=None`` takes the scenario's law; ``law`` may be a :class:`~setagg_env.control.Law` or a
-    name (``"control1"``…; then with the scenario law's gains where it has them)."""
+    name (``"control1"``…; then with the scenario law's gains where it has them).
+    ``position_gain`` scales the set and consensus terms (the tuned expert's second gain)."""
 
     name = "expert"
 
-    def __init__(self, env: Any, law: ctl.Law | str | None = None) -> None:
+    def __init__(
+        self, env: Any, law: ctl.Law | str | None = None, position_gain: float = 1.0
+    ) -> None:
         b = _unwrap(env).batch
         if law is None:
             law = b.law
@@ -68,6 +71,7 @@ class ExpertPolicy(Policy):
                 f"{law.name} needs sensed slots: build the env with sensed_slots > 0 and a sensing_radius"
             )
         self.law = law
+        self.position_gain = float(position_gain)
         self.layout = b.layout
         self.tau_max = b.tau_max
         self.model = b.model

@@ -7,8 +7,12 @@ its experiments as scenarios, and multi-agent environments (PettingZoo, Gymnasiu
 from __future__ import annotations
 
 from . import control, dynamics, graphs, metrics, scenarios, sets
+from .env import env, parallel_env, raw_env
+from .gym_env import register as _register_gym
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario, register_scenario
 from .sim import Rollout, simulate
+
+_register_gym()
 
 __version__ = "0.1.0"
 
@@ -17,11 +21,14 @@ __all__ = [
     "Scenario",
     "control",
     "dynamics",
+    "env",
     "graphs",
     "list_scenarios",
     "load_scenario",
     "make_scenario",
     "metrics",
+    "parallel_env",
+    "raw_env",
     "register_scenario",
     "scenarios",
     "sets",

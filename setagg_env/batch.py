@@ -33,6 +33,7 @@ import numpy as np
 from . import control as ctl
 from . import graphs as gr
 from . import metrics as mt
+from . import sets as st
 from ._validate import positive, positive_int
 from .scenarios import Scenario, make_scenario
 
@@ -87,11 +88,12 @@ RANDOM_GRAPHS = (
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Per-agent reward (README "Reward"): ``r_i = −dt·(x0·‖q_i‖_X0 + own·‖q_i‖_Xi +
+    """Per-agent reward (README "Reward"): ``r_i = −dt·(x0·‖q_i‖_X0 + x0_log·log(1 + ‖q_i‖_X0/(ε/5)) + own·‖q_i‖_Xi +
     nbr·mean_j∈N_i ‖q_i − q_j‖ + effort·‖a_i‖² + collision·#{j: ‖q_i − q_j‖ < r}) + dt·success·1[done_i]``,
     then mixed ``(1 − global_mix)·r_i + global_mix·mean_j r_j``."""
 
     x0: float = 1.0
+    x0_log: float = 0.0
     own: float = 0.0
     nbr: float = 0.5
     effort: float = 0.01
@@ -153,7 +155,7 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
         if rw is None
         else rw
         if isinstance(rw, RewardWeights)
-        else RewardWeights(**rw)
+        else _from_mapping("reward", RewardWeights, rw)
     )
     rz = cfg.randomize
     if rz is False or rz is None:
@@ -163,7 +165,7 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
     elif isinstance(rz, Randomization):
         out["randomize"] = rz
     elif isinstance(rz, dict):
-        out["randomize"] = Randomization(**rz)
+        out["randomize"] = _from_mapping("randomize", Randomization, rz)
     else:
         raise ValueError(f"randomize must be a bool, a dict or a Randomization, got {rz!r}")
     if (
@@ -180,12 +182,19 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
     out["R"] = None if R is None else positive("sensing_radius", R)
     r = cfg.safety_radius if cfg.safety_radius is not None else getattr(law, "r", None)
     out["r"] = None if r is None else positive("safety_radius", r)
+    if out["R"] is not None and out["r"] is not None and not out["R"] > out["r"]:
+        raise ValueError(
+            f"sensing_radius must be > safety_radius (R > r > 0), got R={out['R']}, r={out['r']}"
+        )
+    _check_scenario(sc, law, out["randomize"], out["r"])
     n = sc.n
     if cfg.neighbor_slots is None:
         if out["randomize"] is not None and out["randomize"].graph is not None:
             out["K"] = n - 1
         else:
-            modes = sc.graph.graphs if hasattr(sc.graph, "graphs") else [sc.graph]
+            modes = (
+                sc.graph.graphs if hasattr(sc.graph, "graphs") else [getattr(sc.graph, "graph", sc.graph)]
+            )
             out["K"] = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
     else:
         out["K"] = positive_int("neighbor_slots", cfg.neighbor_slots, minimum=0)
@@ -206,8 +215,52 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
             "terminate_on_collision=True needs a safety_radius (the scenario's law has no r)"
         )
     out["state_bound"] = positive("state_bound", cfg.state_bound)
+    if out["state_bound"] > 1e30:  # observations are float32: a larger state would read as inf
+        raise ValueError(
+            f"state_bound must be <= 1e30 (observations are float32), got {cfg.state_bound!r}"
+        )
     out["eps"] = positive("eps", cfg.eps)
     return out
+
+
+def _from_mapping(name: str, cls: type, d: Any) -> Any:
+    """``cls(**d)`` with unknown keys and non-mappings reported as ``ValueError``."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{name} must be a dict or a {cls.__name__}, got {d!r}")
+    valid = {f.name for f in fields(cls)}
+    unknown = sorted(set(d) - valid)
+    if unknown:
+        raise ValueError(f"unknown {name} key(s) {unknown}; valid keys are {sorted(valid)}")
+    return cls(**d)
+
+
+def _check_scenario(sc: Scenario, law: Any, rz: Randomization | None, r: float | None) -> None:
+    """What the env needs of its scenario: Assumption 1 (X_0, of the convex hulls where sets are
+    non-convex, nonempty and bounded: an error naming the sets), the connectivity the law's
+    theorem needs (a warning naming it; skipped when graphs are drawn per episode), and under a
+    collision-avoiding law initial pairs farther apart than ``r`` (or valid placements)."""
+    sets = list(sc.sets) if sc.sets.all_convex else list(sc.sets.convex_hulls())
+    st.check_assumption1(sets)
+    if law is not None and (rz is None or rz.graph is None):
+        theorem = {"control1": "Theorem 1", "control2": "Theorem 2", "control3": "Theorem 3"}
+        name = theorem.get(law.name, law.name) if sc.graph.is_fixed else "Theorem 2"
+        gr.check_connectivity(sc.graph, name, horizon=sc.t_final)
+    if law is None or not law.avoids_collisions or r is None:
+        return
+    if rz is None:
+        rel = ctl.pair_offsets(sc.q0)
+        d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(sc.n, np.inf))
+        i, j = np.unravel_index(np.argmin(d), d.shape)
+        if d[i, j] <= r:
+            raise ValueError(
+                f"q0: agents {i} and {j} of {sc.name!r} start {d[i, j]:.4g} apart, within the "
+                f"safety radius r={r} of {law.name} (Theorem 3 needs every initial distance > r)"
+            )
+    elif rz.min_separation is not None and rz.min_separation <= r:
+        raise ValueError(
+            f"randomize.min_separation must be > the safety radius r={r} under {law.name} "
+            f"(Theorem 3 needs every initial distance > r), got {rz.min_separation}"
+        )
 
 
 # --------------------------------------------------------------------------- layout
@@ -306,7 +359,7 @@ class BatchCore:
         self.model = sc.dynamics
         self.params = self.model.params(self.n)
         self.layout = ObsLayout(self.m, o["K"], o["S"], self.params.shape[-1])
-        self.x0 = sc.x0() or sc.hull_x0()
+        self.x0 = fast_x0(sc.x0() or sc.hull_x0())
         self.core = sc.core()
         E, n, m = self.num_envs, self.n, self.m
         self.q = np.zeros((E, n, m))
@@ -397,8 +450,9 @@ class BatchCore:
                 self.A_env[e] = _random_graph(rz.graph, n, rz.graph_param, rng).A
 
     # -- observation
-    def observe(self, A: np.ndarray | None = None) -> np.ndarray:
-        """Observations ``(E, n, obs_size)`` float32 (layout in the module docstring)."""
+    def observe(self, A: np.ndarray | None = None, dtype: Any = np.float32) -> np.ndarray:
+        """Observations ``(E, n, obs_size)`` float32 (layout in the module docstring);
+        ``dtype=np.float64`` gives the same values unrounded (for exact reference checks)."""
         E, n, m = self.num_envs, self.n, self.m
         L = self.layout
         A = self.adjacency() if A is None else A
@@ -435,7 +489,7 @@ class BatchCore:
             out[..., sl["sensed"]] = se.reshape(E, n, -1)
         if L.p:
             out[..., sl["params"]] = self.params
-        return out.astype(np.float32)
+        return out.astype(dtype)
 
     # -- step
     def step(
@@ -443,19 +497,20 @@ class BatchCore:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Apply normalized actions ``(E, n, m)`` in ``[-1, 1]`` (τ = τ_max·a) for one control
         period. Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``."""
-        a = np.asarray(action, dtype=np.float64)
+        a = _check_action(action, self.q.shape)
         clipped = np.any(np.abs(a) > 1.0, axis=-1)
         a = np.clip(a, -1.0, 1.0)
         tau = self.tau_max * a
         A = self.adjacency()
         q, qd = self.q, self.qd
         h = self.dt / self.substeps
-        min_d = np.full(self.num_envs, np.inf)
-        for _ in range(self.substeps):
-            q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
-            if self.r is not None:
-                min_d = np.minimum(min_d, segment_min_pair_distance(q, q_new))
-            q, qd = q_new, qd_new
+        min_d = np.full((self.num_envs, self.n), np.inf)  # per agent, over the control period
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is flagged below
+            for _ in range(self.substeps):
+                q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
+                if self.r is not None:
+                    min_d = np.fmin(min_d, segment_min_pair_distance(q, q_new, per_agent=True))
+                q, qd = q_new, qd_new
         bad = ~(np.isfinite(q).all((-1, -2)) & np.isfinite(qd).all((-1, -2)))
         bad |= (np.abs(q).max((-1, -2)) > self.state_bound) | (
             np.abs(qd).max((-1, -2)) > self.state_bound
@@ -481,7 +536,9 @@ class BatchCore:
     def reward(
         self, a: np.ndarray, A: np.ndarray, min_d_env: np.ndarray
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Reward terms and metrics per agent ``(E, n)`` (see :class:`RewardWeights`)."""
+        """Reward terms and metrics per agent ``(E, n)`` (see :class:`RewardWeights`).
+        ``min_d_env``: the smallest pair distance swept during the step (continuous collision
+        detection), per agent ``(E, n)`` or per env ``(E,)``."""
         w = self.reward_w
         q = self.q
         d0 = mt.dist_to_x0(q, self.x0, self.shift if self.rand is not None else None)
@@ -496,7 +553,11 @@ class BatchCore:
         if self.r is not None:
             n_col = (dist_off < self.r).sum(-1)
             collided = n_col > 0
-            collided |= (min_d_env < self.r)[:, None] & (min_pair_i < 2 * self.r)
+            swept = np.asarray(min_d_env)
+            if swept.ndim == 1:  # per env: flag the agents that end near another one
+                collided |= (swept < self.r)[:, None] & (min_pair_i < 2 * self.r)
+            else:  # per agent: a pair that passed through each other within the step
+                collided |= swept < self.r
         else:
             n_col = np.zeros_like(deg)
             collided = np.zeros(deg.shape, dtype=bool)
@@ -505,6 +566,7 @@ class BatchCore:
         success = (d0 < self.eps) & (spread < self.eps)
         terms = {
             "r_x0": -w.x0 * d0,
+            "r_x0_log": -w.x0_log * np.log1p(d0 / (0.2 * self.eps)),
             "r_own": -w.own * own,
             "r_nbr": -w.nbr * nbr,
             "r_effort": -w.effort * effort,
@@ -554,10 +616,29 @@ class BatchCore:
         return d
 
 
-def segment_min_pair_distance(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+def fast_x0(x0: Any, num: int = 360) -> Any:
+    """X_0 for per-step metrics: in 2-D a ``ConvexPolygon`` of ``num`` vertices on its exact
+    boundary (an inscribed polygon, within ``R(1 − cos(π/num))`` of X_0 for curved sides —
+    1.2e-4 for the paper's disks) whose projection is exact and vectorized, instead of Dykstra at
+    every step; closed-form intersections (boxes) and other dimensions are kept as they are."""
+    parts = getattr(x0, "_parts", None)
+    if x0.dim != 2 or (parts is not None and len(parts) == 1):
+        return x0
+    from .sets import ConvexPolygon
+
+    try:
+        return ConvexPolygon(x0.outline(num=num)[:-1])
+    except ValueError:
+        return x0
+
+
+def segment_min_pair_distance(
+    q0: np.ndarray, q1: np.ndarray, per_agent: bool = False
+) -> np.ndarray:
     """Smallest pair distance over a substep with positions moving linearly from ``q0`` to
     ``q1`` (continuous collision detection: two agents cannot pass through each other unseen).
-    ``(E, n, m) -> (E,)``."""
+    ``(E, n, m) -> (E,)``; with ``per_agent=True`` each agent's smallest distance to any other
+    ``(E, n)``."""
     d0 = ctl.pair_offsets(q0)
     d1 = ctl.pair_offsets(q1)
     dd = d1 - d0
@@ -568,7 +649,25 @@ def segment_min_pair_distance(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     dist2 = np.einsum("...m,...m->...", closest, closest)
     n = q0.shape[-2]
     dist2 = np.where(np.eye(n, dtype=bool), np.inf, dist2)
+    if per_agent:
+        return np.sqrt(dist2.min(axis=-1))
     return np.sqrt(dist2.min(axis=(-1, -2)))
+
+
+def _check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """Normalized actions as float64 of ``shape`` ``(E, n, m)``; ``ValueError`` naming the
+    (env, agent) entries that are not numeric, of the wrong shape, or not finite."""
+    raw = np.asarray(action)
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"action must be a numeric array of shape {shape}, got dtype {raw.dtype}")
+    if raw.shape != shape:
+        raise ValueError(f"action must have shape {shape} (envs, agents, dim), got {raw.shape}")
+    a = raw.astype(np.float64)
+    finite = np.isfinite(a).all(-1)
+    if not finite.all():
+        bad = [tuple(int(x) for x in ij) for ij in np.argwhere(~finite)[:8]]
+        raise ValueError(f"action must be finite; non-finite at (env, agent) {bad}")
+    return a
 
 
 def _random_graph(kind: str, n: int, param: float, rng: np.random.Generator) -> gr.Graph:

@@ -39,7 +39,8 @@ def _barrier_factor(s: np.ndarray, R: float, r: float) -> np.ndarray:
     """
     R2, r2 = R * R, r * r
     sc = np.maximum(s, r2 * (1.0 + 1e-9) + 1e-300)
-    f = 4.0 * (R2 - r2) * (sc - R2) / (sc - r2) ** 3
+    g = sc - r2
+    f = 4.0 * (R2 - r2) * (sc - R2) / (g * g * g)  # elementwise: arrays or (compiled) scalars
     return np.where(s < R2, f, 0.0)
 
 
@@ -72,6 +73,13 @@ def avoidance_full(q: np.ndarray, R: float, r: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- laws
+
+
+def set_consensus_torque(k, qd, offset, disagree):
+    """control1's ``−k q̇_i − (q_i − P_Xi(q_i)) − Σ_j a_ij (q_i − q_j)`` from its terms, elementwise
+    (arrays, or scalars in the compiled core :mod:`setagg_env._fast`); control3 subtracts the
+    avoidance term from it."""
+    return -k * qd - offset - disagree
 
 
 @dataclass(frozen=True)
@@ -135,7 +143,7 @@ class SetAggregation(Law):
     equation: ClassVar[str] = "tau_i = -k qd_i - (q_i - P_Xi(q_i)) - sum_j a_ij (q_i - q_j)"
 
     def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
-        return -self.k * qd - offset - disagree
+        return set_consensus_torque(self.k, qd, offset, disagree)
 
 
 @dataclass(frozen=True)
@@ -195,7 +203,7 @@ class CollisionAvoiding(Law):
     def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
         if avoid is None:
             raise ValueError("control3 needs the avoidance term: pass avoid=")
-        return -self.k * qd - offset - disagree - avoid
+        return set_consensus_torque(self.k, qd, offset, disagree) - avoid
 
 
 LAWS: dict[str, type[Law]] = {

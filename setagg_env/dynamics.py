@@ -73,6 +73,21 @@ class Lagrangian:
         """Raise if per-agent parameters do not match ``n`` agents."""
 
 
+def arm_qdd(t1, t2, t3, qy, vx, vy, tx, ty):
+    """The two-link arm's ``q̈ = M⁻¹(τ − C q̇)`` in closed form, elementwise: the one
+    implementation, called on arrays by :meth:`TwoLinkArm.accel` and on scalars by the compiled
+    core (:mod:`setagg_env._fast`). Returns ``(q̈_x, q̈_y)``."""
+    c = np.cos(qy)
+    m11 = t1 + 2 * t2 * c
+    m12 = t3 + t2 * c
+    m22 = t3
+    h = t2 * np.sin(qy)
+    r0 = tx - (-h * (2 * vx * vy + vy * vy))
+    r1 = ty - h * vx * vx
+    det = m11 * m22 - m12 * m12
+    return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
+
+
 class TwoLinkArm(Lagrangian):
     """The paper's two-link planar arm (SPEC §1), ``θ`` of shape ``(3,)`` or ``(n, 3)``.
 
@@ -143,13 +158,19 @@ class TwoLinkArm(Lagrangian):
         return out
 
     def accel(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Closed-form 2×2 solve of ``M q̈ = τ − C q̇``."""
-        m11, m12, m22 = self._entries(q)
-        rhs = tau - self.Cqd(q, qd)
-        det = m11 * m22 - m12 * m12
-        out = np.empty(rhs.shape)
-        out[..., 0] = (m22 * rhs[..., 0] - m12 * rhs[..., 1]) / det
-        out[..., 1] = (m11 * rhs[..., 1] - m12 * rhs[..., 0]) / det
+        """Closed-form 2×2 solve of ``M q̈ = τ − C q̇`` (:func:`arm_qdd`, elementwise)."""
+        shape = np.broadcast_shapes(q.shape, qd.shape, tau.shape)
+        out = np.empty(shape)
+        out[..., 0], out[..., 1] = arm_qdd(
+            self._t1,
+            self._t2,
+            self._t3,
+            q[..., 1],
+            qd[..., 0],
+            qd[..., 1],
+            tau[..., 0],
+            tau[..., 1],
+        )
         return out
 
     def params(self, n: int) -> np.ndarray:
@@ -249,6 +270,7 @@ __all__ = [
     "LagrangianModel",
     "PointMass",
     "TwoLinkArm",
+    "arm_qdd",
     "dynamics_from_dict",
     "min_mass_eigenvalue",
 ]

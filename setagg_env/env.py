@@ -50,9 +50,7 @@ class SetAggregationEnv(ParallelEnv):
         self.action_spaces = {a: act_space for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (b.state_size,), np.float32)
         self.layout = b.layout
-        self._trail_len = int(trail)
-        self._trail: list[np.ndarray] = []
-        self._renderer = None
+        self._scene = SceneRenderer(b, render_mode, self.metadata["render_fps"], trail)
         self._last_obs: np.ndarray | None = None
         self._done = np.zeros(b.n, dtype=bool)
 
@@ -64,17 +62,15 @@ class SetAggregationEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if options:
-            raise ValueError(
-                f"reset(options=...) takes no options, got {sorted(options)}; pass "
-                "options to the constructor"
-            )
+        """Start an episode. ``seed`` reseeds the episode generator (used with ``randomize``);
+        ``options`` is accepted for API compatibility and ignored: environment options are
+        constructor arguments (``EnvConfig``)."""
         self.batch.reset(seeds=[seed] if seed is not None else None)
         self.agents = list(self.possible_agents)
         self._done[:] = False
         obs = self.batch.observe()[0]
         self._last_obs = obs
-        self._trail = [self.batch.q[0].copy()]
+        self._scene.reset()
         infos = {a: {} for a in self.agents}
         return {a: obs[i].copy() for a, i in self._items()}, infos
 
@@ -97,7 +93,10 @@ class SetAggregationEnv(ParallelEnv):
             if a not in actions:
                 raise ValueError(f"missing action for agent {a!r}")
             try:
-                x = np.asarray(actions[a], dtype=np.float64)
+                raw = np.asarray(actions[a])
+                if raw.dtype.kind not in "biuf":  # strings, objects, complex: refused
+                    raise TypeError(raw.dtype)
+                x = raw.astype(np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValueError(
                     f"action of agent {a!r} must be numeric, got {actions[a]!r}"
@@ -116,8 +115,7 @@ class SetAggregationEnv(ParallelEnv):
         obs, rew, term, trunc, info = self.batch.step(arr)
         obs = obs[0]
         live = list(self.agents)
-        self._trail.append(self.batch.q[0].copy())
-        del self._trail[: -self._trail_len]
+        self._scene.record(info["collided"][0])
         t = bool(term[0])
         tr = bool(trunc[0])
         out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
@@ -140,6 +138,51 @@ class SetAggregationEnv(ParallelEnv):
 
     # rendering ----------------------------------------------------------------------
     def render(self):
+        return self._scene.render()
+
+    def close(self) -> None:
+        self._scene.close()
+
+
+class SceneRenderer:
+    """The drawing of one env of a :class:`BatchCore` (env index ``index``): sets (moved by the
+    episode's shift), X_0, agents, current edges, trails. Shared by the PettingZoo and the
+    Gymnasium envs; the pygame :class:`~setagg_env.render.Renderer` is made on first use."""
+
+    def __init__(
+        self, batch: BatchCore, render_mode: str | None, fps: int, trail: int = 60, index: int = 0
+    ) -> None:
+        self.batch = batch
+        self.render_mode = render_mode
+        self.fps = int(fps)
+        self.index = int(index)
+        self.trail_len = int(trail)
+        self.trail: list[np.ndarray] = []
+        self.renderer = None
+        self._outlines: list[np.ndarray] | None = None
+        self._x0_outline: np.ndarray | None = None
+        self.collided: np.ndarray | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Picklable (subprocess / Ray workers): the pygame renderer is dropped and rebuilt on the
+        next ``render()``."""
+        state = self.__dict__.copy()
+        state["renderer"] = None
+        return state
+
+    def reset(self) -> None:
+        """A new episode: restart the trail, redraw the sets at the episode's shift."""
+        self.trail = [self.batch.q[self.index].copy()]
+        self.collided = None
+        self._outlines = None
+
+    def record(self, collided: np.ndarray | None = None) -> None:
+        """After a step: extend the trail; ``collided (n,)`` marks agents red."""
+        self.trail.append(self.batch.q[self.index].copy())
+        del self.trail[: -self.trail_len]
+        self.collided = None if collided is None else np.asarray(collided, dtype=bool).copy()
+
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             import gymnasium
 
@@ -149,35 +192,35 @@ class SetAggregationEnv(ParallelEnv):
             return None
         from .render import Frame, Renderer
 
-        b = self.batch
-        if self._renderer is None:
-            self._renderer = Renderer(self.render_mode, fps=self.metadata["render_fps"])
-            shift = b.shift[0, 0]
-            self._outlines = [o + shift for o in _outlines(b.scenario.sets)]
-            x0 = b.x0.outline() if b.m == 2 else None
-            self._x0_outline = None if x0 is None else x0 + shift
+        b, e = self.batch, self.index
         if b.m != 2:
             raise ValueError(f"rendering draws 2-D agents; this scenario has m={b.m}")
-        A = b.adjacency()[0]
+        if self.renderer is None:
+            self.renderer = Renderer(self.render_mode, fps=self.fps)
+        if self._outlines is None:
+            shift = b.shift[e, 0]
+            self._outlines = [o + shift for o in _outlines(b.scenario.sets)]
+            self._x0_outline = b.x0.outline() + shift
+        A = b.adjacency()[e]
         ii, jj = np.nonzero(np.triu(A > 0, 1))
-        trails = np.asarray(self._trail) if len(self._trail) > 1 else None
+        trails = np.asarray(self.trail) if len(self.trail) > 1 else None
         frame = Frame(
-            positions=b.q[0],
+            positions=b.q[e],
             set_outlines=self._outlines,
             x0_outline=self._x0_outline,
             edges=np.stack([ii, jj], -1),
             safety_radius=b.r,
             sensing_radius=b.R,
             trails=trails,
-            text=f"{b.scenario.name}  t = {b.t[0]:.2f} s",
-            collided=None,
+            text=f"{b.scenario.name}  t = {b.t[e]:.2f} s",
+            collided=self.collided,
         )
-        return self._renderer.render(frame)
+        return self.renderer.render(frame)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
 
 
 def _scalar(v: np.ndarray, i: int):
@@ -210,4 +253,21 @@ def env(scenario: Any = "fixed", render_mode: str | None = None, **options: Any)
     return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **options))
 
 
-__all__ = ["SetAggregationEnv", "env", "parallel_env", "raw_env"]
+def _register_pettingzoo() -> None:
+    """Register ``setagg_env/SetAggregation-v0`` in PettingZoo's registries (PettingZoo >= 1.25
+    has ``pettingzoo.register``; older versions have no registry and are skipped)."""
+    import pettingzoo
+
+    register = getattr(pettingzoo, "register", None)
+    if register is None:
+        return
+    for kind, fn in (("parallel", "parallel_env"), ("aec", "env")):
+        registry = getattr(pettingzoo, f"{kind}_registry", {})
+        if PETTINGZOO_ID not in registry:
+            register(kind, PETTINGZOO_ID, entry_point=f"setagg_env.env:{fn}")
+
+
+PETTINGZOO_ID = "setagg_env/SetAggregation-v0"
+_register_pettingzoo()
+
+__all__ = ["PETTINGZOO_ID", "SceneRenderer", "SetAggregationEnv", "env", "parallel_env", "raw_env"]

@@ -35,8 +35,33 @@ class Scenario:
     expect: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.graph, gr.GraphProcess):
+            raise ValueError(
+                f"graph must be a setagg_env.graphs graph (Graph, Switching, TimeVarying), "
+                f"got {self.graph!r}"
+            )
+        if not all(callable(getattr(self.dynamics, a, None)) for a in ("M", "C", "accel")) or (
+            isinstance(getattr(self.dynamics, "dim", None), bool)
+            or not isinstance(getattr(self.dynamics, "dim", None), int | np.integer)
+        ):
+            raise ValueError(
+                "dynamics must be a Lagrangian model with dim, M(q), C(q, qd) and accel "
+                f"(e.g. TwoLinkArm(), PointMass()), got {self.dynamics!r}"
+            )
+        if self.law is not None and not isinstance(self.law, ctl.Law):
+            raise ValueError(
+                f"law must be a setagg_env.control.Law (SetAggregation, ModelBased, "
+                f"CollisionAvoiding) or None, got {self.law!r}"
+            )
+        if isinstance(self.sets, st.Set):
+            raise ValueError(f"sets must be a sequence of one set per agent, got {self.sets!r}")
         if not isinstance(self.sets, st.AgentSets):
-            self.sets = st.AgentSets(list(self.sets))
+            try:
+                self.sets = st.AgentSets(list(self.sets))
+            except TypeError as exc:
+                raise ValueError(
+                    f"sets must be a sequence of one set per agent, got {self.sets!r}"
+                ) from exc
         n = self.graph.n
         m = self.dynamics.dim
         self.q0 = as_array("q0", self.q0, shape=(n, m))
@@ -47,7 +72,8 @@ class Scenario:
             )
         if self.sets.dim != m:
             raise ValueError(f"sets are {self.sets.dim}-dimensional but the dynamics has dim={m}")
-        self.dynamics.check_agents(n)
+        if hasattr(self.dynamics, "check_agents"):
+            self.dynamics.check_agents(n)
         self.t_final = positive("t_final", self.t_final)
         self.dt = positive("dt", self.dt)
 

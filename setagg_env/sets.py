@@ -72,6 +72,18 @@ def _norm(x: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
+def ball_offset_factor(sq, radius):
+    """``1 − r / max(‖d‖, r)`` from ``sq = ‖d‖²``, ``d = x − c``: the ball's offset is ``factor·d``
+    (0 inside; the max keeps the centre finite). Elementwise: the one implementation, used on
+    arrays by the ball kernel and on scalars by the compiled core (:mod:`setagg_env._fast`)."""
+    return 1.0 - radius / np.maximum(np.sqrt(sq), radius)
+
+
+def box_project(x, lo, hi):
+    """``clip(x, lo, hi)`` per coordinate: the box's projection, elementwise (arrays or scalars)."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 class _Kernel:
     """Projection onto ``k`` stacked sets of one type: ``x (..., k, m) -> (..., k, m)``."""
 
@@ -121,10 +133,7 @@ class _BallKernel(_Kernel):
             d0, d1 = d[..., 0], d[..., 1]
         else:
             f = np.einsum("...i,...i->...", d, d)
-        np.sqrt(f, out=f)
-        np.maximum(f, self.r, out=f)
-        np.divide(self.r, f, out=f)
-        np.subtract(1.0, f, out=f)
+        f = ball_offset_factor(f, self.r)
         if self.m == 2:
             d0 *= f
             d1 *= f
@@ -148,9 +157,7 @@ class _BoxKernel(_Kernel):
         self.hi = np.stack([s.hi for s in sets])
 
     def project(self, x: np.ndarray) -> np.ndarray:
-        y = np.maximum(x, self.lo)
-        np.minimum(y, self.hi, out=y)
-        return y
+        return box_project(x, self.lo, self.hi)
 
     def contains(self, x: np.ndarray, tol: float) -> np.ndarray:
         return np.all((x >= self.lo - tol) & (x <= self.hi + tol), axis=-1) | (
@@ -343,7 +350,23 @@ class _ConvexPolygonKernel(_Kernel):
         w = x[..., None, :] - self.P0
         cross = self.E[..., 0] * w[..., 1] - self.E[..., 1] * w[..., 0]
         inside = np.all(cross >= 0.0, axis=-1)
-        return np.where(inside[..., None], x, _segments_nearest(x, self.P0, self.E))
+        if inside.all():
+            return x.copy()
+        # nearest boundary points for the outside points only (a point and its set's ring)
+        xb = np.broadcast_to(x, inside.shape + (2,))
+        sel = np.nonzero(~inside)
+        j = sel[-1]
+        xo = xb[sel]  # (M, 2)
+        P0, E = self.P0[j], self.E[j]  # (M, K, 2)
+        L2 = np.einsum("mki,mki->mk", E, E)
+        wo = xo[:, None, :] - P0
+        t = np.clip(np.einsum("mki,mki->mk", wo, E) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+        pts = P0 + t[..., None] * E
+        d = xo[:, None, :] - pts
+        best = np.argmin(np.einsum("mki,mki->mk", d, d), axis=-1)
+        out = np.array(xb, dtype=np.float64, copy=True)
+        out[sel] = pts[np.arange(len(j)), best]
+        return out
 
 
 class _PolygonKernel(_Kernel):

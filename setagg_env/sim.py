@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _fast
 from . import control as ctl
 from ._validate import choice, positive
 from .metrics import min_pair_distance
@@ -30,6 +31,8 @@ class Core:
         self.graph_fixed = bool(getattr(graph, "is_fixed", True))
         self._A0 = graph.adjacency(0.0) if self.graph_fixed else None
         self._time_varying = (not self.graph_fixed) and not hasattr(graph, "mode")
+        # the compiled step (numba, optional: setagg_env._fast) where it covers model and sets
+        self._fast = _fast.plan(model, sets) if shift is None else None
 
     # -- pieces
     def offset(self, q: np.ndarray) -> np.ndarray:
@@ -72,7 +75,15 @@ class Core:
         A: np.ndarray | None = None,
     ):
         """One RK4 step with the law evaluated at each stage. ``A`` fixed over the step unless
-        the graph's weights vary continuously (then evaluated at the stage times)."""
+        the graph's weights vary continuously (then evaluated at the stage times).
+
+        With numba installed, a supported law/model/sets (control1/control3, two-link arm,
+        balls and boxes) takes the compiled kernel of :mod:`setagg_env._fast`, which calls the
+        same law, projection and model functions; anything else takes the numpy stages below."""
+        if self._fast is not None and not self._time_varying and _fast.supports_law(law):
+            a = self.adjacency(t) if A is None else A
+            if np.ndim(a) == 2 and q.ndim == 3 and np.shape(q) == np.shape(qd):
+                return _fast.rk4_law(self._fast, law, q, qd, h, a, trusted=a is self._A0)
 
         def f(tt, x, v):
             a = A if (A is not None and not self._time_varying) else self.adjacency(tt)
@@ -202,11 +213,20 @@ def simulate(
     feedback, the paper's setting) unless ``control_dt`` is given, then it is sampled every
     ``control_dt`` and held (``control_dt`` must be a multiple of ``dt``). Collision-avoiding
     laws get step-size control in continuous mode. ``method="solve_ivp"``: scipy DOP853 at
-    ``rtol``/``atol`` (reference). Records every ``record_dt`` (default ``max(dt, control_dt)``).
+    ``rtol``/``atol`` (reference). Records every ``record_dt`` (default ``max(dt, control_dt)``);
+    row k of ``tau`` is the law at the recorded state ``x(t_k)``: with ``control_dt``, the torque
+    held on ``[t_k, t_k + control_dt)``.
     """
+    if not hasattr(scenario, "core") or not hasattr(scenario, "validate_for"):
+        raise ValueError(f"scenario must be a setagg_env.Scenario, got {scenario!r}")
     law = scenario.law if law is None else law
     if law is None:
         raise ValueError("law is None and the scenario has no default law: pass law=")
+    if not isinstance(law, ctl.Law):
+        raise ValueError(
+            "law must be a setagg_env.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
+            f"got {law!r}"
+        )
     t_final = positive("t_final", scenario.t_final if t_final is None else t_final)
     dt = positive("dt", scenario.dt if dt is None else dt)
     choice("method", method, ("rk4", "solve_ivp"))
@@ -235,6 +255,11 @@ def simulate(
         taus.append(tau[0].copy())
         As.append(np.broadcast_to(core.adjacency(t), (core.n, core.n)).copy())
 
+    def sample(t, q, qd):
+        # sample-and-hold: the torque held on [t, t + control_dt), with that interval's graph
+        # (graph switches land on control boundaries)
+        return core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
+
     bar = _progress(n_steps, progress, getattr(scenario, "name", "simulate"))
     n_sub_total = 0
     if method == "solve_ivp":
@@ -256,10 +281,10 @@ def simulate(
             )
 
         t = 0.0
-        record(t, q, qd, core.tau(law, t, q, qd))
+        tau_h = sample(t, q, qd) if hold else None
+        record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
         for step in range(n_steps):
             t1 = (step + 1) * period
-            tau_h = core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period)) if hold else None
             y = np.concatenate([q.ravel(), qd.ravel()])
             for a, b in core.segments(t, t1):
                 A = core.adjacency(0.5 * (a + b))
@@ -275,33 +300,35 @@ def simulate(
                 y = sol.y[:, -1]
             q, qd = unpack(y)
             t = t1
+            if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
+                tau_h = sample(t, q, qd)
             if (step + 1) % rec_every == 0:
                 record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
             bar.update(1)
     else:
         substeps = int(round(period / dt))
         t = 0.0
-        tau = core.tau(law, t, q, qd, core.adjacency(0.5 * period))
+        tau = sample(t, q, qd) if hold else core.tau(law, t, q, qd)
         record(t, q, qd, tau)
         for step in range(n_steps):
             t1 = (step + 1) * period
-            if hold:
-                # sample at t; graph switches land on control boundaries
-                tau = core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
+            if hold:  # tau: the sample taken at t
                 q, qd = core.step_hold(tau, q, qd, period, substeps)
             else:
                 q, qd, ns = core.step_law(law, t, q, qd, period, barrier)
                 n_sub_total += ns
             t = t1
-            if (step + 1) % rec_every == 0:
-                if not hold:
-                    tau = core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
-                record(t, q, qd, tau)
             if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
                 raise FloatingPointError(
                     f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
                     f"(={control_dt}); SPEC §7: sample-and-hold of control1 on the arm needs k·dt·37 < 2"
                 )
+            if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
+                tau = sample(t, q, qd)
+            if (step + 1) % rec_every == 0:
+                if not hold:  # continuous feedback: the law at x(t_k) with the graph at t_k
+                    tau = core.tau(law, t, q, qd)
+                record(t, q, qd, tau)
             bar.update(1)
     bar.close()
     return Rollout(

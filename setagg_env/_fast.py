@@ -1,0 +1,322 @@
+"""Optional compiled core (numba): one fused RK4 step of continuous feedback, batched over envs.
+
+No law, projection or model is re-implemented here. The kernel is glue (loops, RK4 stage
+bookkeeping, the graph's neighbour sums) around the *same* Python functions the numpy path calls
+on arrays — :func:`setagg_env.dynamics.arm_qdd`, :func:`setagg_env.sets.ball_offset_factor`,
+:func:`setagg_env.sets.box_project`, :func:`setagg_env.control.set_consensus_torque` and
+:func:`setagg_env.control._barrier_factor` — compiled by numba for scalars. It covers the
+common case (two-link arm, balls and boxes, control1 / control3 with a given adjacency); every
+other combination, and every install without numba (``pip install setagg-env[fast]``), takes the
+numpy path of :class:`setagg_env.sim.Core`. ``SETAGG_NUMBA=0`` turns the kernel off.
+
+Threads: envs are split across numba's threads (``prange``); ``numba.set_num_threads`` or
+``NUMBA_NUM_THREADS`` choose how many. Pairs for control3's avoidance come from all pairs for
+small ``n`` and from a cell list (cells of side ≥ R, rebuilt at every RK4 stage, so the pairs
+are exact) for large ``n``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from . import control as ctl
+from . import dynamics as dy
+from . import sets as st
+
+try:  # optional accelerator
+    import numba
+except ImportError:  # pragma: no cover - exercised on installs without the [fast] extra
+    numba = None
+
+ENABLED = numba is not None and os.environ.get("SETAGG_NUMBA", "1") not in ("0", "false", "no")
+
+CELL_LIST_MIN_N = 48  # from this many agents on, avoidance pairs come from a cell list
+
+BALL, BOX = 0, 1
+
+
+class FastPlan:
+    """Per-agent parameter arrays of a (model, sets) pair the kernel supports."""
+
+    def __init__(self, theta: np.ndarray, kind: np.ndarray, p1: np.ndarray, p2: np.ndarray):
+        self.theta, self.kind, self.p1, self.p2 = theta, kind, p1, p2
+        self.n = kind.shape[0]
+        self._csr_key: Any = None
+        self._csr: tuple[np.ndarray, ...] | None = None
+        self._scratch: np.ndarray | None = None
+
+    def csr(self, A: np.ndarray, trusted: bool = False) -> tuple[np.ndarray, ...]:
+        """``(indptr, indices, weights, degree)`` of ``A (n, n)``; cached for a read-only or
+        ``trusted`` (never mutated, e.g. a fixed graph's) array."""
+        if self._csr_key is not None and self._csr_key[0] is A:
+            return self._csr  # type: ignore[return-value]
+        nz = A != 0
+        ii, jj = np.nonzero(nz)
+        ptr = np.zeros(self.n + 1, dtype=np.int64)
+        np.cumsum(nz.sum(-1), out=ptr[1:])
+        csr = (ptr, jj.astype(np.int64), np.ascontiguousarray(A[ii, jj], dtype=np.float64))
+        csr = (*csr, A.sum(-1).astype(np.float64))
+        if trusted or not A.flags.writeable:  # immutable arrays are safe to cache
+            self._csr_key, self._csr = (A,), csr
+        return csr
+
+    def scratch(self, E: int) -> np.ndarray:
+        if self._scratch is None or self._scratch.shape[0] != E:
+            self._scratch = np.empty((E, 5, self.n, 2))
+        return self._scratch
+
+
+def plan(model: Any, sets: Any) -> FastPlan | None:
+    """A :class:`FastPlan` when numba is available and the kernel covers ``model`` and ``sets``."""
+    if not ENABLED or not isinstance(model, dy.TwoLinkArm) or getattr(sets, "dim", None) != 2:
+        return None
+    n = sets.n
+    kind = np.empty(n, dtype=np.int64)
+    p1 = np.zeros((n, 2))
+    p2 = np.zeros((n, 2))
+    for i, s in enumerate(sets.sets):  # construction only
+        if type(s) is st.Ball:
+            kind[i] = BALL
+            p1[i] = s.center
+            p2[i, 0] = s.radius
+        elif type(s) is st.Box:
+            kind[i] = BOX
+            p1[i] = s.lo
+            p2[i] = s.hi
+        else:
+            return None
+    theta = np.ascontiguousarray(np.broadcast_to(model.theta, (n, 3)), dtype=np.float64)
+    return FastPlan(theta, kind, p1, p2)
+
+
+def supports_law(law: Any) -> bool:
+    return type(law) in (ctl.SetAggregation, ctl.CollisionAvoiding)
+
+
+def rk4_law(
+    fp: FastPlan,
+    law: Any,
+    q: np.ndarray,
+    qd: np.ndarray,
+    h: float,
+    A: np.ndarray,
+    trusted: bool = False,
+):
+    """:meth:`setagg_env.sim.Core.rk4_law` for a supported law, ``q``/``qd (E, n, 2)``, ``A (n, n)``."""
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    qd = np.ascontiguousarray(qd, dtype=np.float64)
+    ptr, idx, w, deg = fp.csr(A, trusted)
+    avoid = law.avoids_collisions
+    R = float(law.R) if avoid else 1.0
+    r = float(law.r) if avoid else 0.5
+    q_out = np.empty_like(q)
+    qd_out = np.empty_like(qd)
+    _rk4_batch(
+        q,
+        qd,
+        float(h),
+        fp.theta,
+        fp.kind,
+        fp.p1,
+        fp.p2,
+        ptr,
+        idx,
+        w,
+        deg,
+        float(law.k),
+        R,
+        r,
+        avoid,
+        avoid and fp.n >= CELL_LIST_MIN_N,
+        q_out,
+        qd_out,
+        fp.scratch(q.shape[0]),
+    )
+    return q_out, qd_out
+
+
+def min_pair_distance(q: np.ndarray) -> np.ndarray:
+    """Compiled :func:`setagg_env.metrics.min_pair_distance` for ``q (E, n, m)`` (all pairs)."""
+    return _min_pair(np.ascontiguousarray(q, dtype=np.float64))
+
+
+if ENABLED:
+    _opts = {"cache": True, "nogil": True}
+    _arm = numba.njit(**_opts)(dy.arm_qdd)
+    _ball = numba.njit(**_opts)(st.ball_offset_factor)
+    _box = numba.njit(**_opts)(st.box_project)
+    _law = numba.njit(**_opts)(ctl.set_consensus_torque)
+    _bf = numba.njit(**_opts)(ctl._barrier_factor)
+
+    @numba.njit(**_opts)
+    def _avoid_all(X, i, R2, R, r):
+        a0 = 0.0
+        a1 = 0.0
+        for j in range(X.shape[0]):
+            r0 = X[i, 0] - X[j, 0]
+            r1 = X[i, 1] - X[j, 1]
+            s = r0 * r0 + r1 * r1
+            if j != i and s < R2:
+                f = _bf(s, R, r)
+                a0 += f * r0
+                a1 += f * r1
+        return a0, a1
+
+    @numba.njit(**_opts)
+    def _cells(X, R):
+        """Cell list of side >= R (grown so there are at most ~4n cells): head, next, geometry."""
+        n = X.shape[0]
+        x0 = X[0, 0]
+        y0 = X[0, 1]
+        x1 = x0
+        y1 = y0
+        for i in range(n):
+            x0 = min(x0, X[i, 0])
+            x1 = max(x1, X[i, 0])
+            y0 = min(y0, X[i, 1])
+            y1 = max(y1, X[i, 1])
+        side = R * (1.0 + 1e-12)
+        while ((x1 - x0) / side + 1.0) * ((y1 - y0) / side + 1.0) > 4.0 * n + 16.0:
+            side *= 2.0
+        nx = int((x1 - x0) / side) + 1
+        ny = int((y1 - y0) / side) + 1
+        head = np.full(nx * ny, -1, dtype=np.int64)
+        nxt = np.empty(n, dtype=np.int64)
+        cx = np.empty(n, dtype=np.int64)
+        cy = np.empty(n, dtype=np.int64)
+        for i in range(n):
+            a = min(int((X[i, 0] - x0) / side), nx - 1)
+            b = min(int((X[i, 1] - y0) / side), ny - 1)
+            cx[i] = a
+            cy[i] = b
+            c = a * ny + b
+            nxt[i] = head[c]
+            head[c] = i
+        return head, nxt, cx, cy, nx, ny
+
+    @numba.njit(**_opts)
+    def _stage(X, V, out, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid, cell):
+        """``q̈`` of every agent of one env at the stage state ``(X, V)``."""
+        n = X.shape[0]
+        R2 = R * R
+        use_cells = False
+        if avoid and cell:
+            use_cells = np.all(np.isfinite(X))  # non-finite states: all pairs (NaN propagates)
+        if use_cells:
+            head, nxt, cx, cy, nx, ny = _cells(X, R)
+        else:
+            head = nxt = cx = cy = np.empty(0, dtype=np.int64)
+            nx = ny = 0
+        for i in range(n):
+            x0 = X[i, 0]
+            x1 = X[i, 1]
+            if kind[i] == BALL:
+                d0 = x0 - p1[i, 0]
+                d1 = x1 - p1[i, 1]
+                fct = _ball(d0 * d0 + d1 * d1, p2[i, 0])
+                e0 = d0 * fct
+                e1 = d1 * fct
+            else:
+                e0 = x0 - _box(x0, p1[i, 0], p2[i, 0])
+                e1 = x1 - _box(x1, p1[i, 1], p2[i, 1])
+            s0 = 0.0
+            s1 = 0.0
+            for t in range(ptr[i], ptr[i + 1]):
+                j = idx[t]
+                s0 += w[t] * X[j, 0]
+                s1 += w[t] * X[j, 1]
+            g0 = deg[i] * x0 - s0
+            g1 = deg[i] * x1 - s1
+            t0 = _law(k, V[i, 0], e0, g0)
+            t1 = _law(k, V[i, 1], e1, g1)
+            if avoid:
+                if use_cells:
+                    a0 = 0.0
+                    a1 = 0.0
+                    for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
+                        for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
+                            j = head[a * ny + b]
+                            while j >= 0:
+                                r0 = x0 - X[j, 0]
+                                r1 = x1 - X[j, 1]
+                                s = r0 * r0 + r1 * r1
+                                if j != i and s < R2:
+                                    f = _bf(s, R, r)
+                                    a0 += f * r0
+                                    a1 += f * r1
+                                j = nxt[j]
+                else:
+                    a0, a1 = _avoid_all(X, i, R2, R, r)
+                t0 -= a0
+                t1 -= a1
+            out[i, 0], out[i, 1] = _arm(
+                theta[i, 0], theta[i, 1], theta[i, 2], x1, V[i, 0], V[i, 1], t0, t1
+            )
+
+    @numba.njit(parallel=True, **_opts)
+    def _rk4_batch(
+        q, qd, h, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid, cell, q_out, qd_out, buf
+    ):
+        E, n, _ = q.shape
+        hh = 0.5 * h
+        h6 = h / 6.0
+        for e in numba.prange(E):
+            X = buf[e, 0]
+            V = buf[e, 1]
+            Acc = buf[e, 2]
+            QS = buf[e, 3]
+            VS = buf[e, 4]
+            qe = q[e]
+            ve = qd[e]
+            args = (theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid, cell)
+            _stage(qe, ve, Acc, *args)  # k1v
+            for i in range(n):
+                for c in range(2):
+                    QS[i, c] = ve[i, c]
+                    VS[i, c] = Acc[i, c]
+                    X[i, c] = qe[i, c] + hh * ve[i, c]
+                    V[i, c] = ve[i, c] + hh * Acc[i, c]  # k2x
+            _stage(X, V, Acc, *args)  # k2v
+            for i in range(n):
+                for c in range(2):
+                    QS[i, c] = QS[i, c] + 2 * V[i, c]
+                    VS[i, c] = VS[i, c] + 2 * Acc[i, c]
+                    X[i, c] = qe[i, c] + hh * V[i, c]
+                    V[i, c] = ve[i, c] + hh * Acc[i, c]  # k3x
+            _stage(X, V, Acc, *args)  # k3v
+            for i in range(n):
+                for c in range(2):
+                    QS[i, c] = QS[i, c] + 2 * V[i, c]
+                    VS[i, c] = VS[i, c] + 2 * Acc[i, c]
+                    X[i, c] = qe[i, c] + h * V[i, c]
+                    V[i, c] = ve[i, c] + h * Acc[i, c]  # k4x
+            _stage(X, V, Acc, *args)  # k4v
+            for i in range(n):
+                for c in range(2):
+                    q_out[e, i, c] = qe[i, c] + h6 * (QS[i, c] + V[i, c])
+                    qd_out[e, i, c] = ve[i, c] + h6 * (VS[i, c] + Acc[i, c])
+
+    @numba.njit(parallel=True, **_opts)
+    def _min_pair(q):
+        E, n, m = q.shape
+        out = np.full(E, np.inf)
+        for e in numba.prange(E):
+            best = np.inf
+            for i in range(n):
+                for j in range(i + 1, n):
+                    s = 0.0
+                    for c in range(m):
+                        d = q[e, i, c] - q[e, j, c]
+                        s += d * d
+                    if s < best:
+                        best = s
+                    elif s != s:  # NaN wins, as in the numpy path's min
+                        best = s
+                        break
+                if best != best:
+                    break
+            out[e] = np.sqrt(best)
+        return out

@@ -1,0 +1,142 @@
+"""Gymnasium centralized env (``setagg_env/SetAggregation-v0``): one controller for all agents.
+
+A thin shell over :class:`setagg_env.batch.BatchCore` with one environment, taking the same
+options as the PettingZoo env (:meth:`setagg_env.batch.EnvConfig.from_options`).
+
+- Action: ``Box(-1, 1, (n·m,), float32)``, every agent's normalized torque, agent-major
+  (``action.reshape(n, m)[i]`` is agent i's; ``τ = τ_max·a``).
+- Observation: float32 vector of size ``3nm + n(n−1)/2 + 1`` (a Markov state, since the graph
+  may switch or be drawn per episode):
+
+  ==================  ===========  ===========================================================
+  field               size         meaning
+  ==================  ===========  ===========================================================
+  ``q``               n·m          all positions (agent-major), as :meth:`BatchCore.state`
+  ``qd``              n·m          all velocities
+  ``offset``          n·m          ``q_i − P_Xi(q_i)`` for every agent
+  ``A``               n(n−1)/2     current weights ``a_ij``, upper triangle row by row (≥ 0)
+  ``time``            1            ``steps / max_cycles`` in ``[0, 1]``
+  ==================  ===========  ===========================================================
+
+- Reward: the mean over agents of the per-agent rewards (:class:`~setagg_env.batch.RewardWeights`).
+- Episode end: the env truncates itself after ``max_cycles`` steps (so the registration sets no
+  ``max_episode_steps``); terminates on divergence (``info["diverged"]``) or, with
+  ``terminate_on_collision=True``, on a collision.
+- ``info``: fresh per-agent arrays ``(n,)`` (``dist_to_x0``, ``clipped``, ``collided``, reward
+  terms, …), ``diverged`` (bool) and ``t`` (float).
+- Seeding: ``reset(seed=s)`` seeds Gymnasium's ``np_random`` and the core's episode generator
+  with ``s``, so it starts the same episode as the PettingZoo env's ``reset(seed=s)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from .batch import BatchCore, EnvConfig
+from .env import SceneRenderer
+
+GYM_ID = "setagg_env/SetAggregation-v0"
+
+
+class SetAggregationGymEnv(gymnasium.Env):
+    """All n agents' torques as one action; global state as observation; mean reward."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(self, render_mode: str | None = None, trail: int = 60, **options: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.config = EnvConfig.from_options(**options)
+        self.batch = BatchCore(self.config, num_envs=1)
+        b = self.batch
+        self.render_mode = render_mode
+        self.n, self.m = b.n, b.m
+        self._iu = np.triu_indices(b.n, 1)
+        n_edges = len(self._iu[0])
+        nm = b.n * b.m
+        low = np.concatenate([np.full(3 * nm, -np.inf), np.zeros(n_edges), np.zeros(1)]).astype(
+            np.float32
+        )
+        high = np.concatenate(
+            [np.full(3 * nm, np.inf), np.full(n_edges, np.inf), np.ones(1)]
+        ).astype(np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (nm,), np.float32)
+        self.obs_slices = {
+            "q": slice(0, nm),
+            "qd": slice(nm, 2 * nm),
+            "offset": slice(2 * nm, 3 * nm),
+            "A": slice(3 * nm, 3 * nm + n_edges),
+            "time": slice(3 * nm + n_edges, 3 * nm + n_edges + 1),
+        }
+        self._scene = SceneRenderer(b, render_mode, self.metadata["render_fps"], trail)
+
+    def _obs(self) -> np.ndarray:
+        b = self.batch
+        A = np.asarray(b.adjacency()[0])[self._iu]
+        frac = b.steps[0] / b.max_cycles
+        return np.concatenate([b.state()[0], A.astype(np.float32), np.float32([frac])]).astype(
+            np.float32
+        )
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """``options`` is accepted for API compatibility and ignored (options are constructor
+        arguments)."""
+        super().reset(seed=seed)
+        self.batch.reset(seeds=[seed] if seed is not None else None)
+        self._scene.reset()
+        if self.render_mode == "human":
+            self._scene.render()
+        return self._obs(), {"t": float(self.batch.t[0])}
+
+    def step(self, action: Any):
+        nm = self.n * self.m
+        try:
+            raw = np.asarray(action)
+            if raw.dtype.kind not in "biuf":  # strings, objects, complex: refused
+                raise TypeError(raw.dtype)
+            a = raw.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be numeric, got {action!r}") from exc
+        if a.shape != (nm,):
+            raise ValueError(f"action must have shape ({nm},) (n*m), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            bad = sorted({int(i) // self.m for i in np.flatnonzero(~np.isfinite(a))})
+            raise ValueError(f"action must be finite; non-finite entries for agents {bad}")
+        _, rew, term, trunc, info = self.batch.step(a.reshape(1, self.n, self.m))
+        self._scene.record(info["collided"][0])
+        out_info: dict[str, Any] = {}
+        for k, v in info.items():
+            v0 = np.asarray(v[0])
+            out_info[k] = bool(v0) if v0.ndim == 0 and v0.dtype == bool else np.array(v0)
+        out_info["t"] = float(self.batch.t[0])
+        if self.render_mode == "human":
+            self._scene.render()
+        return self._obs(), float(rew[0].mean()), bool(term[0]), bool(trunc[0]), out_info
+
+    def state(self) -> np.ndarray:
+        """:meth:`BatchCore.state` of this env ``(3nm,)`` float32."""
+        return self.batch.state()[0]
+
+    def render(self):
+        return self._scene.render()
+
+    def close(self) -> None:
+        self._scene.close()
+
+
+def register() -> None:
+    """Register :data:`GYM_ID` with Gymnasium (idempotent); no ``max_episode_steps``: the env
+    truncates itself after ``max_cycles``."""
+    if GYM_ID not in gymnasium.registry:
+        gymnasium.register(id=GYM_ID, entry_point="setagg_env.gym_env:SetAggregationGymEnv")
+
+
+__all__ = ["GYM_ID", "SetAggregationGymEnv", "register"]
