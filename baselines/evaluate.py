@@ -5,8 +5,8 @@
 
 All episodes of one policy run at once in a :class:`~setagg_env.batch.BatchCore` with one env
 per episode, seeded with the same seeds for every policy. Metrics (per episode, then mean):
-success (at the end every agent within ε of X_0, pair spread below ε, and no collision during
-the episode), final distance to X_0 (mean and 95th percentile), time to ε (first time from
+success (at the end every agent within ε of X_0, pair spread below ε — dropped for
+collision-avoiding laws, whose agents must stay r apart — and no collision during the episode), final distance to X_0 (mean and 95th percentile), time to ε (first time from
 which success holds to the end), collisions and smallest pair distance, control energy
 ∫‖τ‖² dt (summed over agents), and return (mean over agents).
 """
@@ -107,8 +107,7 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         min_pair = np.minimum(min_pair, np.where(alive, info["min_pair_dist"].min(-1), np.inf))
         clipped += np.where(alive, info["clipped"].mean(-1), 0.0)
         d0 = info["dist_to_x0"].max(-1)
-        spread = mt.max_pair_distance(b.q)
-        ok = (d0 < b.eps) & (spread < b.eps)
+        ok = b.at_target(d0, mt.max_pair_distance(b.q))
         t_now = b.t
         ok_since = np.where(alive & ok & np.isnan(ok_since), t_now, ok_since)
         ok_since = np.where(alive & ~ok, np.nan, ok_since)
@@ -178,13 +177,16 @@ def make_policy(spec: str, env_options: dict[str, Any], tune_seeds: list[int] | 
         pol.name = ("residual:" if residual else "") + p.parent.name + "/" + p.stem
         return pol
     if p.is_dir():
-        try:
-            from .rllib_policy import RLlibPolicy, is_rllib_checkpoint
-        except ImportError as exc:  # pragma: no cover - needs the rllib extra
-            raise ValueError(f"policy {spec!r} looks like an RLlib checkpoint; install the 'rllib' extra") from exc
+        from .rllib_policy import is_rllib_checkpoint
+
         if is_rllib_checkpoint(p):
-            pol = RLlibPolicy(str(p))
-            pol.name = "rllib:" + p.name
+            try:
+                from .rllib_policy import RLlibPolicy
+
+                pol = RLlibPolicy(str(p), env=holder)
+            except ImportError as exc:  # pragma: no cover - needs the rllib extra
+                raise ValueError(f"policy {spec!r} is an RLlib checkpoint: install the 'rllib' extra") from exc
+            pol.name = "rllib:" + (p.parent.name if p.name == "checkpoint" else p.name)
             return pol
     raise ValueError(f"policy must be expert, tuned-expert, zero, random, a .zip SB3 model or an RLlib "
                      f"checkpoint directory, got {spec!r}")
@@ -325,9 +327,10 @@ def _parse_options(items: list[str]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--scenario", default="fixed", help="registered scenario name or .yaml/.toml file")
+    ap.add_argument("--scenario", default=None, help="registered scenario name or .yaml/.toml file (default: the config's, else fixed)")
     ap.add_argument("--policy", action="append", default=None,
-                    help="expert | tuned-expert | zero | random | PATH.zip | residual:PATH.zip | RLlib checkpoint dir (repeat)")
+                    help="expert | tuned-expert | zero | random | PATH.zip | residual:PATH.zip | RLlib checkpoint dir "
+                         "(repeat; default: expert, zero, random)")
     ap.add_argument("--episodes", type=int, default=50, help="episodes per policy (same seeds for all)")
     ap.add_argument("--seed", type=int, default=0, help="offset into the seed split")
     ap.add_argument("--split", default="test", choices=list(SEED_SPLITS), help="seed split")
@@ -342,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
             from training.config import load_config
 
             env_options.update(load_config(args.config)["env"])
-        env_options["scenario"] = args.scenario if args.scenario else env_options.get("scenario", "fixed")
+        env_options["scenario"] = args.scenario or env_options.get("scenario", "fixed")
         if args.randomize:
             env_options.setdefault("randomize", True)
         env_options.update(_parse_options(args.option))

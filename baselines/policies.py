@@ -83,9 +83,10 @@ class ExpertPolicy(Policy):
         if self.law.needs_model:
             model = self.model.from_params(f["params"])
             M, Cqd = model.M(f["q"]), model.Cqd(f["q"], f["qd"])
-        w = np.where(f["nbr_mask"], f["nbr_weight"], 0.0)
+        g = self.position_gain
+        w = np.where(f["nbr_mask"], f["nbr_weight"], 0.0) * g
         return self.law.local(
-            f["qd"], f["offset"], f["nbr_rel"], w, f["sensed_rel"], f["sensed_mask"], M=M, Cqd=Cqd
+            f["qd"], g * f["offset"], f["nbr_rel"], w, f["sensed_rel"], f["sensed_mask"], M=M, Cqd=Cqd
         )
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:

@@ -34,6 +34,7 @@ except ImportError:  # pragma: no cover - exercised on installs without the [fas
 ENABLED = numba is not None and os.environ.get("SETAGG_NUMBA", "1") not in ("0", "false", "no")
 
 CELL_LIST_MIN_N = 48  # from this many agents on, avoidance pairs come from a cell list
+PARALLEL_MIN_AGENTS = 2048  # batches of at least E·n agents are split across threads
 
 BALL, BOX = 0, 1
 
@@ -114,7 +115,8 @@ def rk4_law(
     r = float(law.r) if avoid else 0.5
     q_out = np.empty_like(q)
     qd_out = np.empty_like(qd)
-    _rk4_batch(
+    kernel = _rk4_parallel if q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS else _rk4_serial
+    kernel(
         q,
         qd,
         float(h),
@@ -138,9 +140,24 @@ def rk4_law(
     return q_out, qd_out
 
 
+def rk4_hold(fp: FastPlan, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float):
+    """:meth:`setagg_env.sim.Core.rk4_hold` (torque held) for ``q``/``qd``/``tau (E, n, 2)``."""
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    qd = np.ascontiguousarray(qd, dtype=np.float64)
+    tau = np.ascontiguousarray(np.broadcast_to(tau, q.shape), dtype=np.float64)
+    q_out = np.empty_like(q)
+    qd_out = np.empty_like(qd)
+    kernel = _hold_parallel if q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS else _hold_serial
+    kernel(q, qd, tau, float(h), fp.theta, q_out, qd_out)
+    return q_out, qd_out
+
+
 def min_pair_distance(q: np.ndarray) -> np.ndarray:
     """Compiled :func:`setagg_env.metrics.min_pair_distance` for ``q (E, n, m)`` (all pairs)."""
-    return _min_pair(np.ascontiguousarray(q, dtype=np.float64))
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    n = q.shape[-2]
+    big = q.shape[0] * n * n >= 16 * PARALLEL_MIN_AGENTS
+    return (_min_pair_parallel if big else _min_pair_serial)(q)
 
 
 if ENABLED:
@@ -256,8 +273,7 @@ if ENABLED:
                 theta[i, 0], theta[i, 1], theta[i, 2], x1, V[i, 0], V[i, 1], t0, t1
             )
 
-    @numba.njit(parallel=True, **_opts)
-    def _rk4_batch(
+    def _rk4_batch_py(
         q, qd, h, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid, cell, q_out, qd_out, buf
     ):
         E, n, _ = q.shape
@@ -299,13 +315,22 @@ if ENABLED:
                     q_out[e, i, c] = qe[i, c] + h6 * (QS[i, c] + V[i, c])
                     qd_out[e, i, c] = ve[i, c] + h6 * (VS[i, c] + Acc[i, c])
 
-    @numba.njit(parallel=True, **_opts)
-    def _min_pair(q):
+    # one function, compiled twice: envs split across threads, or one thread (small batches,
+    # where waking threads costs more than it saves)
+    _rk4_parallel = numba.njit(parallel=True, **_opts)(_rk4_batch_py)
+    _rk4_serial = numba.njit(**_opts)(_rk4_batch_py)
+
+    def _min_pair_py(q):
         E, n, m = q.shape
         out = np.full(E, np.inf)
         for e in numba.prange(E):
             best = np.inf
             for i in range(n):
+                for c in range(m):
+                    if not np.isfinite(q[e, i, c]):  # as numpy's all pairs (diagonal inf − inf)
+                        best = np.nan
+                if best != best:
+                    break
                 for j in range(i + 1, n):
                     s = 0.0
                     for c in range(m):
@@ -320,3 +345,50 @@ if ENABLED:
                     break
             out[e] = np.sqrt(best)
         return out
+
+    _min_pair_parallel = numba.njit(parallel=True, **_opts)(_min_pair_py)
+    _min_pair_serial = numba.njit(**_opts)(_min_pair_py)
+
+    @numba.njit(**_opts)
+    def _hold_agent(x, y, vx, vy, tx, ty, th, h):
+        """One RK4 step of one arm under a held torque, in the order of the numpy path."""
+        hh = 0.5 * h
+        a1x, a1y = _arm(th[0], th[1], th[2], y, vx, vy, tx, ty)
+        k2xx = vx + hh * a1x
+        k2xy = vy + hh * a1y
+        a2x, a2y = _arm(th[0], th[1], th[2], y + hh * vy, k2xx, k2xy, tx, ty)
+        k3xx = vx + hh * a2x
+        k3xy = vy + hh * a2y
+        a3x, a3y = _arm(th[0], th[1], th[2], y + hh * k2xy, k3xx, k3xy, tx, ty)
+        k4xx = vx + h * a3x
+        k4xy = vy + h * a3y
+        a4x, a4y = _arm(th[0], th[1], th[2], y + h * k3xy, k4xx, k4xy, tx, ty)
+        h6 = h / 6.0
+        return (
+            x + h6 * (vx + 2 * k2xx + 2 * k3xx + k4xx),
+            y + h6 * (vy + 2 * k2xy + 2 * k3xy + k4xy),
+            vx + h6 * (a1x + 2 * a2x + 2 * a3x + a4x),
+            vy + h6 * (a1y + 2 * a2y + 2 * a3y + a4y),
+        )
+
+    def _hold_batch_py(q, qd, tau, h, theta, q_out, qd_out):
+        E, n, _ = q.shape
+        for e in numba.prange(E):
+            for i in range(n):
+                a, b, c, d = _hold_agent(
+                    q[e, i, 0],
+                    q[e, i, 1],
+                    qd[e, i, 0],
+                    qd[e, i, 1],
+                    tau[e, i, 0],
+                    tau[e, i, 1],
+                    theta[i],
+                    h,
+                )
+                q_out[e, i, 0] = a
+                q_out[e, i, 1] = b
+                qd_out[e, i, 0] = c
+                qd_out[e, i, 1] = d
+
+    _hold_parallel = numba.njit(parallel=True, **_opts)(_hold_batch_py)
+    _hold_serial = numba.njit(**_opts)(_hold_batch_py)

@@ -562,8 +562,7 @@ class BatchCore:
             n_col = np.zeros_like(deg)
             collided = np.zeros(deg.shape, dtype=bool)
         effort = np.einsum("...m,...m->...", a, a)
-        spread = dist.max(-1)
-        success = (d0 < self.eps) & (spread < self.eps)
+        success = self.at_target(d0, dist.max(-1))
         terms = {
             "r_x0": -w.x0 * d0,
             "r_x0_log": -w.x0_log * np.log1p(d0 / (0.2 * self.eps)),
@@ -598,6 +597,25 @@ class BatchCore:
             ],
             -1,
         ).astype(np.float32)
+
+    @property
+    def needs_spread(self) -> bool:
+        """Whether "at the target" asks for consensus: not when agents must keep ``r`` apart
+        (a collision-avoiding law), where only the distance to X_0 counts."""
+        return not (self.law is not None and self.law.avoids_collisions)
+
+    def at_target(self, d0: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        """``‖q_i‖_X0 < ε`` and (without collision avoidance) pair spread ``< ε``."""
+        ok = d0 < self.eps
+        return ok & (spread < self.eps) if self.needs_spread else ok
+
+    def central_obs(self) -> np.ndarray:
+        """Centralized observation ``(E, 3nm + n(n−1)/2 + 1)`` float32: :meth:`state`, the
+        current weights ``a_ij`` (upper triangle, row by row) and ``steps / max_cycles``."""
+        iu = np.triu_indices(self.n, 1)
+        A = np.asarray(self.adjacency())[:, iu[0], iu[1]]
+        frac = (self.steps / self.max_cycles)[:, None]
+        return np.concatenate([self.state(), A, frac], -1).astype(np.float32)
 
     @property
     def state_size(self) -> int:

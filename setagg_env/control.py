@@ -40,8 +40,10 @@ def _barrier_factor(s: np.ndarray, R: float, r: float) -> np.ndarray:
     R2, r2 = R * R, r * r
     sc = np.maximum(s, r2 * (1.0 + 1e-9) + 1e-300)
     g = sc - r2
-    f = 4.0 * (R2 - r2) * (sc - R2) / (g * g * g)  # elementwise: arrays or (compiled) scalars
-    return np.where(s < R2, f, 0.0)
+    f = 4.0 * (R2 - r2) * (sc - R2) / (g * g * g)
+    # f < 0 exactly where s < R² (sc < R²), f ≥ 0 beyond; fmin also maps a NaN (s = inf or NaN:
+    # no force) to 0. Elementwise, so it serves arrays and the compiled scalar kernel alike.
+    return np.fmin(f, 0.0)
 
 
 def barrier_potential(s: np.ndarray, R: float, r: float) -> np.ndarray:
@@ -67,9 +69,46 @@ def pair_offsets(q: np.ndarray) -> np.ndarray:
     return q[..., :, None, :] - q[..., None, :, :]
 
 
+PAIR_SEARCH_MIN_N = 128  # from this many agents on, control3's pairs come from a k-d tree
+
+
 def avoidance_full(q: np.ndarray, R: float, r: float) -> np.ndarray:
-    """``Σ_{j≠i} ∂V_ij/∂q_i`` for every agent from the full state (the diagonal ``rel = 0`` adds 0)."""
+    """``Σ_{j≠i} ∂V_ij/∂q_i`` for every agent from the full state (the diagonal ``rel = 0`` adds 0).
+    From :data:`PAIR_SEARCH_MIN_N` agents on, only the pairs within ``R`` are built
+    (:func:`avoidance_pairs`); below, all ``n²`` pairs."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape[-2] >= PAIR_SEARCH_MIN_N:
+        return avoidance_pairs(q, R, r)
     return avoidance(pair_offsets(q), R, r)
+
+
+def avoidance_pairs(q: np.ndarray, R: float, r: float) -> np.ndarray:
+    """:func:`avoidance_full` from the pairs within ``R`` only, found by a k-d tree
+    (``scipy.spatial.cKDTree``, ``O(n log n)`` instead of ``O(n²)``), with the same
+    :func:`_barrier_factor`. Envs of a batch ``(..., n, m)`` share one tree, kept apart by an
+    extra coordinate ``3R·env`` (relative positions are taken from ``q`` itself, so exactly)."""
+    from scipy.spatial import cKDTree
+
+    q = np.asarray(q, dtype=np.float64)
+    n, m = q.shape[-2:]
+    flat = q.reshape(-1, m)
+    if flat.shape[0] == 0 or not np.all(np.isfinite(flat)):  # NaN/inf: as the all-pairs path
+        return avoidance(pair_offsets(q), R, r)
+    E = flat.shape[0] // n
+    pts = flat
+    if E > 1:
+        env = np.repeat(np.arange(E, dtype=np.float64) * (3.0 * R), n)
+        pts = np.concatenate([flat, env[:, None]], axis=1)
+    ij = cKDTree(pts).query_pairs(R * (1.0 + 1e-9), output_type="ndarray")
+    i, j = ij[:, 0], ij[:, 1]
+    rel = flat[i] - flat[j]
+    force = _barrier_factor(np.einsum("km,km->k", rel, rel), R, r)[:, None] * rel
+    out = np.empty_like(flat)
+    for c in range(m):  # dimensions, not agents: ∂V_ij/∂q_i = −∂V_ij/∂q_j
+        out[:, c] = np.bincount(i, force[:, c], flat.shape[0]) - np.bincount(
+            j, force[:, c], flat.shape[0]
+        )
+    return out.reshape(q.shape)
 
 
 # ---------------------------------------------------------------------------- laws
@@ -262,6 +301,7 @@ __all__ = [
     "SetAggregation",
     "avoidance",
     "avoidance_full",
+    "avoidance_pairs",
     "barrier_potential",
     "bound_b_star",
     "disagreement",

@@ -42,6 +42,14 @@ from .env import SceneRenderer
 GYM_ID = "setagg_env/SetAggregation-v0"
 
 
+def central_observation_space(b: BatchCore) -> spaces.Box:
+    """The Box of :meth:`BatchCore.central_obs` (weights ≥ 0, time fraction in [0, 1])."""
+    nm, n_edges = b.n * b.m, b.n * (b.n - 1) // 2
+    low = np.concatenate([np.full(3 * nm, -np.inf), np.zeros(n_edges + 1)]).astype(np.float32)
+    high = np.concatenate([np.full(3 * nm + n_edges, np.inf), np.ones(1)]).astype(np.float32)
+    return spaces.Box(low, high, dtype=np.float32)
+
+
 class SetAggregationGymEnv(gymnasium.Env):
     """All n agents' torques as one action; global state as observation; mean reward."""
 
@@ -58,16 +66,9 @@ class SetAggregationGymEnv(gymnasium.Env):
         b = self.batch
         self.render_mode = render_mode
         self.n, self.m = b.n, b.m
-        self._iu = np.triu_indices(b.n, 1)
-        n_edges = len(self._iu[0])
+        self.observation_space = central_observation_space(b)
         nm = b.n * b.m
-        low = np.concatenate([np.full(3 * nm, -np.inf), np.zeros(n_edges), np.zeros(1)]).astype(
-            np.float32
-        )
-        high = np.concatenate(
-            [np.full(3 * nm, np.inf), np.full(n_edges, np.inf), np.ones(1)]
-        ).astype(np.float32)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        n_edges = b.n * (b.n - 1) // 2
         self.action_space = spaces.Box(-1.0, 1.0, (nm,), np.float32)
         self.obs_slices = {
             "q": slice(0, nm),
@@ -79,12 +80,7 @@ class SetAggregationGymEnv(gymnasium.Env):
         self._scene = SceneRenderer(b, render_mode, self.metadata["render_fps"], trail)
 
     def _obs(self) -> np.ndarray:
-        b = self.batch
-        A = np.asarray(b.adjacency()[0])[self._iu]
-        frac = b.steps[0] / b.max_cycles
-        return np.concatenate([b.state()[0], A.astype(np.float32), np.float32([frac])]).astype(
-            np.float32
-        )
+        return self.batch.central_obs()[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """``options`` is accepted for API compatibility and ignored (options are constructor
@@ -136,7 +132,11 @@ def register() -> None:
     """Register :data:`GYM_ID` with Gymnasium (idempotent); no ``max_episode_steps``: the env
     truncates itself after ``max_cycles``."""
     if GYM_ID not in gymnasium.registry:
-        gymnasium.register(id=GYM_ID, entry_point="setagg_env.gym_env:SetAggregationGymEnv")
+        gymnasium.register(
+            id=GYM_ID,
+            entry_point="setagg_env.gym_env:SetAggregationGymEnv",
+            vector_entry_point="setagg_env.vec_env:SetAggVectorEnv",
+        )
 
 
 __all__ = ["GYM_ID", "SetAggregationGymEnv", "register"]

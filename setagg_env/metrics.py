@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _fast
 from . import control as ctl
 
 
@@ -15,13 +16,44 @@ def _pair_sq(q: np.ndarray) -> np.ndarray:
     return np.einsum("...ijm,...ijm->...ij", rel, rel)
 
 
+PAIR_SEARCH_MIN_N = 128  # from this many agents on, the nearest pair comes from a k-d tree
+
+
 def min_pair_distance(q: np.ndarray) -> np.ndarray:
-    """Smallest ``‖q_i − q_j‖`` over pairs ``i ≠ j``: ``(..., n, m) -> (...)`` (``inf`` for n = 1)."""
+    """Smallest ``‖q_i − q_j‖`` over pairs ``i ≠ j``: ``(..., n, m) -> (...)`` (``inf`` for n = 1).
+
+    Small ``n``: all pairs (compiled by numba when installed, else numpy); from
+    :data:`PAIR_SEARCH_MIN_N` agents on, each env's nearest pair from a k-d tree
+    (:func:`min_pair_distance_tree`)."""
+    q = np.asarray(q, dtype=np.float64)
     n = q.shape[-2]
     if n < 2:
         return np.full(q.shape[:-2], np.inf)
+    if n >= PAIR_SEARCH_MIN_N:
+        return min_pair_distance_tree(q)
+    if _fast.ENABLED:
+        return _fast.min_pair_distance(q.reshape((-1,) + q.shape[-2:])).reshape(q.shape[:-2])
     s = _pair_sq(q) + np.where(np.eye(n, dtype=bool), np.inf, 0.0)
     return np.sqrt(s.min(axis=(-1, -2)))
+
+
+def min_pair_distance_tree(q: np.ndarray) -> np.ndarray:
+    """:func:`min_pair_distance` by a k-d tree per env (``O(n log n)``); the distance of the
+    nearest pair is recomputed from ``q``, so it equals the all-pairs result."""
+    from scipy.spatial import cKDTree
+
+    q = np.asarray(q, dtype=np.float64)
+    n, m = q.shape[-2:]
+    flat = q.reshape((-1, n, m))
+    out = np.empty(flat.shape[0])
+    for e, x in enumerate(flat):  # envs: each an O(n log n) search (large n, small E)
+        if not np.all(np.isfinite(x)):  # as the all-pairs path (its diagonal inf − inf)
+            out[e] = np.nan
+            continue
+        _, nn = cKDTree(x).query(x, k=2)
+        rel = x - x[nn[:, 1]]
+        out[e] = np.sqrt(np.einsum("km,km->k", rel, rel).min())
+    return out.reshape(q.shape[:-2])
 
 
 def max_pair_distance(q: np.ndarray) -> np.ndarray:
@@ -108,6 +140,7 @@ __all__ = [
     "lyapunov_series",
     "max_pair_distance",
     "min_pair_distance",
+    "min_pair_distance_tree",
     "rollout_metrics",
     "speeds",
     "time_to_eps",

@@ -52,7 +52,10 @@ class Core:
 
     # -- integrators
     def rk4_hold(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float):
-        """One RK4 step of ``M q̈ + C q̇ = τ`` with ``τ`` held constant."""
+        """One RK4 step of ``M q̈ + C q̇ = τ`` with ``τ`` held constant (compiled for the arm
+        when numba is installed: :func:`setagg_env._fast.rk4_hold`, same model function)."""
+        if self._fast is not None and q.ndim == 3 and np.shape(q) == np.shape(qd):
+            return _fast.rk4_hold(self._fast, q, qd, tau, h)
         acc = self.model.accel
         k1v = acc(q, qd, tau)
         k2x = qd + 0.5 * h * k1v

@@ -131,19 +131,24 @@ class SetAggVecEnv(VecEnv):
 
 
 class SetAggVectorEnv(gymnasium.vector.VectorEnv):
-    """Gymnasium ``VectorEnv`` of the centralized env: observation = global state, action = all
-    torques ``(num_envs, n·m)``, reward = mean agent reward. Autoreset: ``SAME_STEP`` (the final
+    """Gymnasium ``VectorEnv`` of the centralized env (``gymnasium.make_vec`` of
+    ``setagg_env/SetAggregation-v0``): the same observation as the single env
+    (:meth:`BatchCore.central_obs`), action = all torques ``(num_envs, n·m)``, reward = mean
+    agent reward. Autoreset: ``SAME_STEP`` (the final
     observation is in ``infos["final_obs"]``)."""
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, **options: Any) -> None:
-        options.pop("render_mode", None)
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **options: Any) -> None:
+        if render_mode is not None:
+            raise ValueError("SetAggVectorEnv does not render: pass render_mode=None")
         self.config = EnvConfig.from_options(**options)
         self.batch = BatchCore(self.config, num_envs=num_envs)
         b = self.batch
         self.num_envs = b.num_envs
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (b.state_size,), np.float32)
+        from .gym_env import central_observation_space
+
+        self.single_observation_space = central_observation_space(b)
         self.single_action_space = spaces.Box(-1.0, 1.0, (b.n * b.m,), np.float32)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
@@ -157,20 +162,20 @@ class SetAggVectorEnv(gymnasium.vector.VectorEnv):
         else:
             seeds = list(seed)
         self.batch.reset(seeds=seeds)
-        return self.batch.state(), {}
+        return self.batch.central_obs(), {}
 
     def step(self, actions: np.ndarray):
         b = self.batch
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, b.n, b.m)
         _, rew, term, trunc, info = b.step(a)
-        obs = b.state()
+        obs = b.central_obs()
         infos: dict[str, Any] = {}
         done = term | trunc
         if np.any(done):
             infos["final_obs"] = np.where(done[:, None], obs, np.nan).astype(np.float32)
             infos["_final_obs"] = done.copy()
             b.reset(np.flatnonzero(done))
-            obs = np.where(done[:, None], b.state(), obs)
+            obs = np.where(done[:, None], b.central_obs(), obs)
         infos["dist_to_x0"] = info["dist_to_x0"].max(-1)
         infos["diverged"] = info["diverged"].copy()
         return obs, rew.mean(-1), term.copy(), trunc.copy(), infos

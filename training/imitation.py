@@ -106,3 +106,35 @@ def behaviour_clone(model: Any, demos: dict[str, np.ndarray], epochs: int = 30, 
             policy.log_std.fill_(log_std)
     policy.set_training_mode(False)
     return {"loss_first_epoch": first, "loss_last_epoch": last}
+
+
+def dagger(model: Any, teacher: Any, env_options: dict[str, Any], seeds: list[int],
+           demos: dict[str, np.ndarray], rounds: int = 3, epochs: int = 10, lr: float = 1e-3,
+           max_samples: int = 600_000, seed: int = 0, progress: bool = True) -> dict[str, np.ndarray]:
+    """DAgger: roll out the current policy on ``seeds``, label the states it visits with
+    ``teacher`` (any :class:`~baselines.policies.Policy`; agent-local, so every visited state can
+    be labelled), aggregate with ``demos`` and clone again; ``rounds`` times. Fixes the clone's
+    compounding error where precision matters, at the end of the episode."""
+    from baselines.policies import SB3Policy
+
+    data = {k: v for k, v in demos.items() if k in ("obs", "act")}
+    rng = np.random.default_rng(seed)
+    for r in range(rounds):
+        b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+        b.reset(seeds=[s + 7919 * r for s in seeds])
+        student = SB3Policy(model)
+        obs = b.observe()
+        new_o, new_a = [], []
+        for _ in range(b.max_cycles):
+            new_o.append(obs.reshape(-1, obs.shape[-1]))
+            new_a.append(teacher.act_batch(obs).reshape(-1, b.m))
+            obs, _, term, trunc, _ = b.step(student.act_batch(obs))
+            if np.all(term | trunc):
+                break
+        data = {"obs": np.concatenate([data["obs"], *new_o]), "act": np.concatenate([data["act"], *new_a])}
+        if len(data["act"]) > max_samples:
+            keep = rng.choice(len(data["act"]), max_samples, replace=False)
+            data = {k: v[keep] for k, v in data.items()}
+        behaviour_clone(model, {**data, "ret": np.zeros(len(data["act"]), np.float32)}, epochs=epochs, lr=lr,
+                        log_std=None, value_weight=0.0, seed=seed + r, progress=progress)
+    return data

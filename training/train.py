@@ -179,10 +179,18 @@ def train(cfg: dict[str, Any], out: Path, seed: int = 0, resume: str | None = No
             before = action_error(model, held["obs"], held["act"])
             bc = behaviour_clone(model, demos, epochs=cfg["bc_epochs"], lr=cfg["bc_lr"],
                                  log_std=cfg["bc_log_std"], seed=seed, progress=progress)
+            if cfg["dagger_rounds"] > 0:
+                from .imitation import dagger
+
+                teacher = ExpertPolicy(SetAggVecEnv(num_envs=1, **cfg["env"]))
+                dagger(model, teacher, cfg["env"],
+                       split_seeds("train", cfg["dagger_episodes"], offset=600_000 + 1000 * seed), demos,
+                       rounds=cfg["dagger_rounds"], epochs=cfg["dagger_epochs"], lr=cfg["bc_lr"],
+                       seed=seed, progress=progress)
             after = action_error(model, held["obs"], held["act"])
             info["bc"] = {**bc, "heldout_action_mse_before": before, "heldout_action_mse_after": after,
                           "demo_samples": int(len(demos["act"])), "seconds": time.time() - t_start}
-            print(f"behaviour cloning: held-out action MSE {before:.4f} -> {after:.4f} "
+            print(f"behaviour cloning + {cfg['dagger_rounds']} DAgger round(s): held-out action MSE {before:.4f} -> {after:.4f} "
                   f"({len(demos['act'])} samples, {time.time() - t_start:.0f} s)")
         elif cfg["residual"] and hasattr(model.policy, "action_net"):
             import torch as th
@@ -213,11 +221,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--algo", choices=["ppo", "sac"], default=None, help="RL algorithm (config default: ppo)")
     ap.add_argument("--scenario", default=None, help="scenario name or .yaml/.toml (config default: fixed)")
     ap.add_argument("--config", default=None, help="YAML file overriding training/configs/default.yaml")
-    ap.add_argument("--timesteps", type=int, default=None, help="agent-steps to train (config default: 1500000)")
+    ap.add_argument("--timesteps", type=int, default=None, help="agent-steps to train (config default: 2000000)")
     ap.add_argument("--num-envs", type=int, default=None, help="parallel environments (config default: 16)")
     ap.add_argument("--seed", type=int, default=0, help="training seed (picks the training-seed block)")
     ap.add_argument("--out", default="runs/train", help="output folder")
     ap.add_argument("--bc-episodes", type=int, default=None, help="expert episodes for the imitation warm start; 0 = none (config default: 32)")
+    ap.add_argument("--dagger-rounds", type=int, default=None, help="DAgger rounds after cloning (config default: 1)")
     ap.add_argument("--residual", action="store_true", help="learn a correction added to the expert's action (labelled residual)")
     ap.add_argument("--eval-every", type=int, default=None, help="agent-steps between validation evaluations (config default: 250000)")
     ap.add_argument("--eval-episodes", type=int, default=None, help="validation episodes per evaluation (config default: 16)")
@@ -233,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.scenario:
             env_over["scenario"] = args.scenario
         cfg = load_config(args.config, algo=args.algo, timesteps=args.timesteps, num_envs=args.num_envs,
-                          bc_episodes=args.bc_episodes, eval_every=args.eval_every,
+                          bc_episodes=args.bc_episodes, dagger_rounds=args.dagger_rounds,
+                          eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes, residual=True if args.residual else None,
                           env=env_over)
         train(cfg, Path(args.out), seed=args.seed, resume=args.resume, progress=not args.no_progress,

@@ -1,0 +1,434 @@
+"""Agent-steps per second of the setagg core and environments, and of the peers (MPE2, VMAS).
+
+One agent-step = one agent advanced by one control period. Every measurement runs in its own
+subprocess (so its peak RSS is its own and its thread count is set before numpy/numba/torch
+load), warms up (numba compiles, or loads its cache), then steps for ``--seconds``.
+
+    python benchmarks/throughput.py                      # full table
+    python benchmarks/throughput.py --quick              # E in {1, 1024}, shorter runs
+    python benchmarks/throughput.py --json out.json      # also the records as JSON
+    python benchmarks/throughput.py --only core-fixed vec_env
+
+Records: ``{"name", "n_agents", "num_envs", "threads", "agent_steps_per_s", ...}`` with names
+``core-fixed`` (control1, RK4 with the law at every stage, dt = 0.01: ``Core.step_law``),
+``core-collision`` (control3 on 8 agents of collision-complete, with its step-size control),
+``parallel_env`` (PettingZoo, one env, dict API, random actions), ``vec_env`` (SB3 VecEnv,
+E = 64), ``mpe2`` (simple_spread_v3, N = 8, continuous), ``vmas`` (simple_spread, 8 agents, CPU),
+plus ``ppo_split`` (a short SB3 PPO run on the vec env: time in ``env.step`` vs the rest).
+Extra fields: ``cpu_agent_steps_per_s`` (by process CPU time: less sensitive to a loaded
+machine), ``peak_rss_mb``, ``substeps_per_step`` (collision).
+
+Threads: ``threads = 1`` pins numba, BLAS and torch to one thread; ``threads = all`` gives them
+every core. The core splits envs across numba threads (``prange`` over envs, the kernel is
+compute-bound per env and envs are independent, so there is no synchronisation inside a step);
+below 2048 agents per batch it stays on one thread, where waking threads costs more than it saves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+THREAD_VARS = (
+    "NUMBA_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "TORCH_NUM_THREADS",
+)
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process (Linux: ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _timed(step, agents_per_step: float, seconds: float, warmup: int = 3) -> dict[str, float]:
+    """Run ``step()`` (returns agent-steps done, or None for ``agents_per_step``) for ``seconds``."""
+    for _ in range(warmup):
+        step()
+    done = 0.0
+    calls = 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    while True:
+        k = step()
+        done += agents_per_step if k is None else k
+        calls += 1
+        wall = time.perf_counter() - t0
+        if wall >= seconds and calls >= 3:
+            break
+    cpu = time.process_time() - c0
+    return {
+        "agent_steps_per_s": done / wall,
+        "cpu_agent_steps_per_s": done / max(cpu, 1e-9),
+        "calls": calls,
+        "wall_s": wall,
+    }
+
+
+# ----------------------------------------------------------------------------- measurements
+
+
+def collision8():
+    """The first 8 agents of collision-complete: rectangles X1..X8, rows 1-2 of the 4x4 grid
+    (spacing 3), complete graph, control3 (k = 1, R = 2, r = 0.2)."""
+    import setagg_env as sa
+
+    sc = sa.make_scenario("collision-complete")
+    return sc.with_(
+        sets=list(sc.sets)[:8],
+        graph=sa.graphs.complete(8),
+        q0=sc.q0[:8],
+        qd0=sc.qd0[:8],
+        name="collision-8",
+    )
+
+
+def bench_core(kind: str, E: int, seconds: float) -> dict[str, Any]:
+    import numpy as np
+
+    import setagg_env as sa
+
+    sc = sa.make_scenario("fixed") if kind == "fixed" else collision8()
+    law = sc.law
+    core = sc.core()
+    base = peak_rss_mb()  # libraries (numpy, scipy, numba, pettingzoo, ...) before the state
+    barrier = (law.R, law.r) if law.avoids_collisions else None
+    rng = np.random.default_rng(0)
+    q0 = np.broadcast_to(sc.q0, (E, sc.n, sc.m)).copy()
+    if kind != "fixed":  # different but valid envs: jitter well below the spacing of 3
+        q0 += rng.uniform(-0.3, 0.3, q0.shape)
+    qd0 = np.broadcast_to(sc.qd0, q0.shape).copy()
+    st = {"q": q0.copy(), "qd": qd0.copy(), "t": 0.0, "k": 0, "sub": 0}
+    h = 0.01
+
+    def step():
+        q, qd, ns = core.step_law(law, st["t"], st["q"], st["qd"], h, barrier)
+        st["sub"] += ns
+        st["k"] += 1
+        st["t"] += h
+        if st["k"] % 2000 == 0:  # restart every 20 s: stay in the transient (pairs within R)
+            q, qd, st["t"] = q0.copy(), qd0.copy(), 0.0
+        st["q"], st["qd"] = q, qd
+        return None
+
+    out = _timed(step, E * sc.n, seconds)
+    out["substeps_per_step"] = st["sub"] / max(st["k"], 1)
+    out["compiled"] = core._fast is not None
+    out["rss_before_state_mb"] = base
+    return {"n_agents": sc.n, "num_envs": E, **out}
+
+
+def bench_parallel_env(seconds: float) -> dict[str, Any]:
+    import numpy as np
+
+    import setagg_env as sa
+
+    env = sa.parallel_env("fixed")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (1024, env.batch.n, env.batch.m)).astype(np.float32)
+    st = {"k": 0}
+
+    def step():
+        if not env.agents:
+            env.reset()
+        a = acts[st["k"] % 1024]
+        st["k"] += 1
+        agents = env.agents
+        env.step({ag: a[i] for i, ag in enumerate(agents)})
+        return len(agents)
+
+    return {"n_agents": env.batch.n, "num_envs": 1, **_timed(step, 0, seconds)}
+
+
+def bench_vec_env(E: int, seconds: float) -> dict[str, Any]:
+    import numpy as np
+
+    from setagg_env.vec_env import SetAggVecEnv
+
+    venv = SetAggVecEnv(num_envs=E, scenario="fixed")
+    venv.reset()
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (64, venv.num_envs, venv.batch.m)).astype(np.float32)
+    st = {"k": 0}
+
+    def step():
+        venv.step(acts[st["k"] % 64])
+        st["k"] += 1
+
+    return {"n_agents": venv.n_agents, "num_envs": E, **_timed(step, venv.num_envs, seconds)}
+
+
+def bench_mpe2(seconds: float) -> dict[str, Any]:
+    import numpy as np
+    from mpe2 import simple_spread_v3
+
+    env = simple_spread_v3.parallel_env(N=8, continuous_actions=True)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    shape = env.action_space(env.agents[0]).shape
+    acts = rng.uniform(0, 1, (1024, 8) + shape).astype(np.float32)
+    st = {"k": 0}
+
+    def step():
+        if not env.agents:
+            env.reset()
+        a = acts[st["k"] % 1024]
+        st["k"] += 1
+        agents = env.agents
+        env.step({ag: a[i] for i, ag in enumerate(agents)})
+        return len(agents)
+
+    return {"n_agents": 8, "num_envs": 1, **_timed(step, 0, seconds)}
+
+
+def bench_vmas(E: int, seconds: float) -> dict[str, Any]:
+    import torch
+    import vmas
+
+    env = vmas.make_env(
+        "simple_spread",
+        num_envs=E,
+        device="cpu",
+        continuous_actions=True,
+        n_agents=8,
+        seed=0,
+    )
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+    dims = [env.get_agent_action_size(a) for a in env.agents]
+
+    def step():
+        acts = [torch.rand(E, d, generator=gen) * 2 - 1 for d in dims]
+        env.step(acts)
+
+    return {"n_agents": 8, "num_envs": E, **_timed(step, E * 8, seconds)}
+
+
+def bench_ppo_split(E: int, n_steps: int, iterations: int) -> dict[str, Any]:
+    """A short SB3 PPO run on the vec env (the shipped config's PPO settings, fewer n_steps):
+    seconds in ``env.step`` (step_async + step_wait, resets included) vs the rollout's policy
+    forward passes and the update (``train``)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from setagg_env.vec_env import SetAggVecEnv
+
+    venv = SetAggVecEnv(num_envs=E, scenario="fixed")
+    clock = {"env": 0.0, "train": 0.0}
+    orig_wait, orig_reset = venv.step_wait, venv.reset
+
+    def step_wait():
+        t0 = time.perf_counter()
+        try:
+            return orig_wait()
+        finally:
+            clock["env"] += time.perf_counter() - t0
+
+    def reset():
+        t0 = time.perf_counter()
+        try:
+            return orig_reset()
+        finally:
+            clock["env"] += time.perf_counter() - t0
+
+    venv.step_wait, venv.reset = step_wait, reset
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=n_steps,
+        batch_size=4096,
+        n_epochs=5,
+        learning_rate=3e-4,
+        policy_kwargs={"net_arch": [128, 128]},
+        device="cpu",
+        seed=0,
+        verbose=0,
+    )
+    orig_train = model.train
+
+    def train():
+        t0 = time.perf_counter()
+        orig_train()
+        clock["train"] += time.perf_counter() - t0
+
+    model.train = train
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=iterations * n_steps * venv.num_envs)
+    total = time.perf_counter() - t0
+    steps = iterations * n_steps * venv.num_envs
+    return {
+        "n_agents": venv.n_agents,
+        "num_envs": E,
+        "agent_steps_per_s": steps / total,
+        "env_s": clock["env"],
+        "train_s": clock["train"],
+        "total_s": total,
+        "env_frac_of_total": clock["env"] / total,
+        "env_frac_of_train": clock["env"] / max(clock["train"], 1e-9),
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+def child(spec: dict[str, Any]) -> dict[str, Any]:
+    name, seconds = spec["name"], spec["seconds"]
+    if name == "core-fixed":
+        rec = bench_core("fixed", spec["num_envs"], seconds)
+    elif name == "core-collision":
+        rec = bench_core("collision", spec["num_envs"], seconds)
+    elif name == "parallel_env":
+        rec = bench_parallel_env(seconds)
+    elif name == "vec_env":
+        rec = bench_vec_env(spec["num_envs"], seconds)
+    elif name == "mpe2":
+        rec = bench_mpe2(seconds)
+    elif name == "vmas":
+        rec = bench_vmas(spec["num_envs"], seconds)
+    elif name == "ppo_split":
+        rec = bench_ppo_split(spec["num_envs"], spec.get("n_steps", 64), spec.get("iterations", 2))
+    else:
+        raise ValueError(f"unknown benchmark {name!r}")
+    return {"name": name, "threads": spec["threads"], **rec, "peak_rss_mb": peak_rss_mb()}
+
+
+# ----------------------------------------------------------------------------- parent
+
+
+def run_child(spec: dict[str, Any], script: Path | None = None, timeout: float = 900) -> dict:
+    """Run one measurement in a fresh interpreter with its thread count set."""
+    env = dict(os.environ)
+    threads = spec["threads"]
+    for var in THREAD_VARS:
+        env[var] = str(threads)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    env.setdefault("SDL_VIDEODRIVER", "dummy")
+    cmd = [sys.executable, str(script or Path(__file__)), "--child", json.dumps(spec)]
+    try:
+        p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {**spec, "error": f"timed out after {timeout} s"}
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode != 0 or not lines:
+        tail = (p.stderr or p.stdout).strip().splitlines()[-1:] or ["?"]
+        return {**spec, "error": tail[0][:200]}
+    rec = json.loads(lines[-1])
+    rec.pop("seconds", None)
+    return rec
+
+
+def plan(args) -> list[dict[str, Any]]:
+    allc = os.cpu_count() or 1
+    threads = [1] if allc == 1 else [1, allc]
+    Es = [1, 1024] if args.quick else [1, 64, 1024, 8192]
+    s = args.seconds
+    specs: list[dict[str, Any]] = []
+    for name in ("core-fixed", "core-collision"):
+        for E in Es:
+            for th in threads if E >= 1024 else [1]:  # one env per thread would idle the rest
+                specs.append({"name": name, "num_envs": E, "threads": th, "seconds": s})
+    specs += [
+        {"name": "parallel_env", "num_envs": 1, "threads": 1, "seconds": s},
+        {"name": "mpe2", "num_envs": 1, "threads": 1, "seconds": s},
+        {"name": "vec_env", "num_envs": 64, "threads": 1, "seconds": s},
+    ]
+    for E in (1, 1024):
+        for th in threads if E > 1 else [1]:
+            specs.append({"name": "vmas", "num_envs": E, "threads": th, "seconds": s})
+    specs.append(
+        {"name": "ppo_split", "num_envs": 64, "threads": allc, "seconds": s, "n_steps": 64}
+    )
+    if args.only:
+        specs = [sp for sp in specs if sp["name"] in args.only]
+    return specs
+
+
+def _fmt(x: float) -> str:
+    return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.1f} k"
+
+
+def table(recs: list[dict[str, Any]]) -> str:
+    by = {(r["name"], r.get("num_envs"), r.get("threads")): r for r in recs if "error" not in r}
+    mpe = by.get(("mpe2", 1, 1))
+    rows = [
+        f"{'name':<15}{'n':>5}{'E':>6}{'thr':>4}{'agent-steps/s':>15}{'(cpu time)':>12}"
+        f"{'RSS MB':>8}{'x MPE2':>9}{'x VMAS':>9}  note"
+    ]
+    for r in recs:
+        if "error" in r:
+            rows.append(f"{r['name']:<15}{'':>5}{r.get('num_envs', ''):>6}  error: {r['error']}")
+            continue
+        if r["name"] == "ppo_split":
+            continue
+        rate = r["agent_steps_per_s"]
+        x_mpe = f"{rate / mpe['agent_steps_per_s']:.1f}" if mpe else "-"
+        vm = by.get(("vmas", r["num_envs"], r["threads"])) or by.get(("vmas", r["num_envs"], 1))
+        x_vmas = f"{rate / vm['agent_steps_per_s']:.1f}" if vm and r["name"] != "vmas" else "-"
+        note = ""
+        if "substeps_per_step" in r:
+            note = f"substeps/step {r['substeps_per_step']:.2f}"
+        if r.get("compiled") is False:
+            note += " (numpy path)"
+        if "rss_before_state_mb" in r:
+            note += f"; RSS before the state {r['rss_before_state_mb']:.0f} MB"
+        rows.append(
+            f"{r['name']:<15}{r['n_agents']:>5}{r['num_envs']:>6}{r['threads']:>4}"
+            f"{_fmt(rate):>15}{_fmt(r['cpu_agent_steps_per_s']):>12}{r['peak_rss_mb']:>8.0f}"
+            f"{x_mpe:>9}{x_vmas:>9}  {note}"
+        )
+    for r in recs:
+        if r["name"] == "ppo_split" and "error" not in r:
+            rows.append(
+                f"\nSB3 PPO on vec_env (E={r['num_envs']}, n={r['n_agents']}, torch threads "
+                f"{r['torch_threads']}): env.step {r['env_s']:.2f} s, train {r['train_s']:.2f} s, "
+                f"total {r['total_s']:.2f} s -> env = {100 * r['env_frac_of_total']:.1f}% of "
+                f"total, {100 * r['env_frac_of_train']:.1f}% of the PPO update time"
+            )
+    rows.append(
+        "\nx MPE2 / x VMAS: ratio of agent-steps/s to MPE2 simple_spread (one env) and to VMAS "
+        "simple_spread at the same E (and threads)."
+    )
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=2.0, help="timed seconds per measurement")
+    ap.add_argument("--quick", action="store_true", help="E in {1, 1024} only")
+    ap.add_argument("--only", nargs="*", help="benchmark names to run")
+    ap.add_argument("--json", metavar="PATH", help="write the records as JSON ('-' = stdout)")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(json.loads(args.child))))
+        return 0
+    recs = []
+    for spec in plan(args):
+        rec = run_child(spec)
+        recs.append(rec)
+        print(
+            f"  {rec['name']} E={rec.get('num_envs')} threads={rec.get('threads')}: "
+            + (rec["error"] if "error" in rec else _fmt(rec["agent_steps_per_s"])),
+            flush=True,
+        )
+    print(f"\n{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end\n")
+    print(table(recs))
+    if args.json:
+        text = json.dumps(recs, indent=1)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
