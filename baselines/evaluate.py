@@ -36,7 +36,9 @@ def split_seeds(split: str, episodes: int, offset: int = 0) -> list[int]:
     if split not in SEED_SPLITS:
         raise ValueError(f"split must be one of {list(SEED_SPLITS)}, got {split!r}")
     if offset < 0 or offset + episodes > 1_000_000:
-        raise ValueError(f"offset + episodes must stay within one split (1e6 seeds), got {offset}+{episodes}")
+        raise ValueError(
+            f"offset + episodes must stay within one split (1e6 seeds), got {offset}+{episodes}"
+        )
     base = SEED_SPLITS[split] + offset
     return list(range(base, base + episodes))
 
@@ -78,7 +80,7 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
     b.reset(seeds=list(seeds))
     policy.reset(seeds[0])
-    E, n = b.num_envs, b.n
+    E = b.num_envs
     obs = b.observe()
     alive = np.ones(E, dtype=bool)
     ok_since = np.full(E, np.nan)
@@ -118,16 +120,30 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         ts.append(float(b.t[0]))
         alive &= ~(term | trunc)
     success = success_now & ~ever_collided & ~diverged
-    return EpisodeBatch(success=success, final_dist=last_dist, time_to_eps=np.where(success, ok_since, np.nan),
-                        collisions=collisions, min_pair=min_pair, energy=energy, ret=ret, diverged=diverged,
-                        clipped_frac=clipped / max(steps, 1), traj=np.asarray(traj), t=np.asarray(ts))
+    return EpisodeBatch(
+        success=success,
+        final_dist=last_dist,
+        time_to_eps=np.where(success, ok_since, np.nan),
+        collisions=collisions,
+        min_pair=min_pair,
+        energy=energy,
+        ret=ret,
+        diverged=diverged,
+        clipped_frac=clipped / max(steps, 1),
+        traj=np.asarray(traj),
+        t=np.asarray(ts),
+    )
 
 
 # ---------------------------------------------------------------------------------- policies
 
 
-def tune_expert(env_options: dict[str, Any], seeds: list[int], k_grid=(0.5, 1.0, 2.0, 4.0, 8.0),
-                gain_grid=(0.5, 1.0, 2.0, 4.0, 8.0)) -> tuple[ExpertPolicy, dict[str, Any]]:
+def tune_expert(
+    env_options: dict[str, Any],
+    seeds: list[int],
+    k_grid=(0.5, 1.0, 2.0, 4.0, 8.0),
+    gain_grid=(0.5, 1.0, 2.0, 4.0, 8.0),
+) -> tuple[ExpertPolicy, dict[str, Any]]:
     """The honest opponent: the scenario's law with its damping ``k`` and one common gain on
     the position terms picked by grid search on training ``seeds`` under the same torque bound.
     Ranked by success rate, then time to ε."""
@@ -154,7 +170,9 @@ class _BatchHolder:
         self.batch = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
 
 
-def make_policy(spec: str, env_options: dict[str, Any], tune_seeds: list[int] | None = None) -> Policy:
+def make_policy(
+    spec: str, env_options: dict[str, Any], tune_seeds: list[int] | None = None
+) -> Policy:
     """``expert``, ``tuned-expert``, ``zero``, ``random``, a ``.zip`` SB3 model (``residual:PATH``
     for a residual one) or an RLlib checkpoint directory."""
     holder = _BatchHolder(env_options)
@@ -185,25 +203,40 @@ def make_policy(spec: str, env_options: dict[str, Any], tune_seeds: list[int] | 
 
                 pol = RLlibPolicy(str(p), env=holder)
             except ImportError as exc:  # pragma: no cover - needs the rllib extra
-                raise ValueError(f"policy {spec!r} is an RLlib checkpoint: install the 'rllib' extra") from exc
+                raise ValueError(
+                    f"policy {spec!r} is an RLlib checkpoint: install the 'rllib' extra"
+                ) from exc
             pol.name = "rllib:" + (p.parent.name if p.name == "checkpoint" else p.name)
             return pol
-    raise ValueError(f"policy must be expert, tuned-expert, zero, random, a .zip SB3 model or an RLlib "
-                     f"checkpoint directory, got {spec!r}")
+    raise ValueError(
+        f"policy must be expert, tuned-expert, zero, random, a .zip SB3 model or an RLlib "
+        f"checkpoint directory, got {spec!r}"
+    )
 
 
 # ---------------------------------------------------------------------------------- output
 
-COLUMNS = [("success_rate", "success"), ("final_dist_mean", "final dist X0"), ("final_dist_p95", "p95 dist"),
-           ("time_to_eps_mean", "time to eps [s]"), ("collisions_mean", "collisions"),
-           ("min_pair_dist", "min pair dist"), ("energy_mean", "energy"), ("return_mean", "return")]
+COLUMNS = [
+    ("success_rate", "success"),
+    ("final_dist_mean", "final dist X0"),
+    ("final_dist_p95", "p95 dist"),
+    ("time_to_eps_mean", "time to eps [s]"),
+    ("collisions_mean", "collisions"),
+    ("min_pair_dist", "min pair dist"),
+    ("energy_mean", "energy"),
+    ("return_mean", "return"),
+]
 
 
 def write_table(results: dict[str, dict[str, float]], out: Path, header: str) -> str:
     """Markdown, CSV and JSON tables; returns the Markdown."""
     out.mkdir(parents=True, exist_ok=True)
-    lines = [header, "", "| policy | " + " | ".join(c for _, c in COLUMNS) + " |",
-             "|---" * (len(COLUMNS) + 1) + "|"]
+    lines = [
+        header,
+        "",
+        "| policy | " + " | ".join(c for _, c in COLUMNS) + " |",
+        "|---" * (len(COLUMNS) + 1) + "|",
+    ]
     for name, s in results.items():
         lines.append(f"| {name} | " + " | ".join(_fmt(s[k]) for k, _ in COLUMNS) + " |")
     md = "\n".join(lines) + "\n"
@@ -235,8 +268,12 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def plot_results(results: dict[str, dict[str, float]], batches: dict[str, EpisodeBatch],
-                 env_options: dict[str, Any], out: Path) -> list[Path]:
+def plot_results(
+    results: dict[str, dict[str, float]],
+    batches: dict[str, EpisodeBatch],
+    env_options: dict[str, Any],
+    out: Path,
+) -> list[Path]:
     """Bar charts of the metrics side by side, and each policy's trajectory on episode 0."""
     import matplotlib
 
@@ -244,7 +281,14 @@ def plot_results(results: dict[str, dict[str, float]], batches: dict[str, Episod
     import matplotlib.pyplot as plt
 
     names = list(results)
-    keys = ["success_rate", "final_dist_mean", "time_to_eps_mean", "min_pair_dist", "energy_mean", "return_mean"]
+    keys = [
+        "success_rate",
+        "final_dist_mean",
+        "time_to_eps_mean",
+        "min_pair_dist",
+        "energy_mean",
+        "return_mean",
+    ]
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
     for ax, k in zip(axes.ravel(), keys):
         vals = [results[nm][k] if np.isfinite(results[nm][k]) else 0.0 for nm in names]
@@ -266,7 +310,13 @@ def plot_results(results: dict[str, dict[str, float]], batches: dict[str, Episod
         if tr.shape[-1] == 2:
             if hasattr(x0, "outline"):
                 o = x0.outline()
-                ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.3, label="X0 (episode 0 shift not drawn)")
+                ax.fill(
+                    o[:, 0],
+                    o[:, 1],
+                    color="tab:green",
+                    alpha=0.3,
+                    label="X0 (episode 0 shift not drawn)",
+                )
             for i in range(tr.shape[1]):
                 ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8)
                 ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=4)
@@ -279,8 +329,15 @@ def plot_results(results: dict[str, dict[str, float]], batches: dict[str, Episod
     return [p1, p2]
 
 
-def evaluate(policies: list[str], env_options: dict[str, Any], episodes: int = 50, seed: int = 0,
-             split: str = "test", out: Path | None = None, progress: bool = True) -> dict[str, dict[str, float]]:
+def evaluate(
+    policies: list[str],
+    env_options: dict[str, Any],
+    episodes: int = 50,
+    seed: int = 0,
+    split: str = "test",
+    out: Path | None = None,
+    progress: bool = True,
+) -> dict[str, dict[str, float]]:
     """Run every policy on the same seeded episodes; write tables and figures to ``out``."""
     seeds = split_seeds(split, episodes, offset=seed)
     results: dict[str, dict[str, float]] = {}
@@ -303,9 +360,11 @@ def evaluate(policies: list[str], env_options: dict[str, Any], episodes: int = 5
             results[name]["position_gain"] = pol.position_gain
     if out is not None:
         b = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
-        header = (f"Scenario `{b.scenario.name}`, {episodes} {split} episodes (seeds {seeds[0]}…{seeds[-1]}), "
-                  f"eps = {b.eps}, tau_max = {b.tau_max}, dt = {b.dt}, horizon = {b.max_cycles * b.dt:g} s, "
-                  f"randomize = {env_options.get('randomize', False)}")
+        header = (
+            f"Scenario `{b.scenario.name}`, {episodes} {split} episodes (seeds {seeds[0]}…{seeds[-1]}), "
+            f"eps = {b.eps}, tau_max = {b.tau_max}, dt = {b.dt}, horizon = {b.max_cycles * b.dt:g} s, "
+            f"randomize = {env_options.get('randomize', False)}"
+        )
         md = write_table(results, out, header)
         plot_results(results, batches, env_options, out)
         print(md)
@@ -325,18 +384,38 @@ def _parse_options(items: list[str]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--scenario", default=None, help="registered scenario name or .yaml/.toml file (default: the config's, else fixed)")
-    ap.add_argument("--policy", action="append", default=None,
-                    help="expert | tuned-expert | zero | random | PATH.zip | residual:PATH.zip | RLlib checkpoint dir "
-                         "(repeat; default: expert, zero, random)")
-    ap.add_argument("--episodes", type=int, default=50, help="episodes per policy (same seeds for all)")
+    ap = argparse.ArgumentParser(
+        prog="python -m baselines.evaluate",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ap.add_argument(
+        "--scenario",
+        default=None,
+        help="registered scenario name or .yaml/.toml file (default: the config's, else fixed)",
+    )
+    ap.add_argument(
+        "--policy",
+        action="append",
+        default=None,
+        help="expert | tuned-expert | zero | random | PATH.zip | residual:PATH.zip | RLlib checkpoint dir "
+        "(repeat; default: expert, zero, random)",
+    )
+    ap.add_argument(
+        "--episodes", type=int, default=50, help="episodes per policy (same seeds for all)"
+    )
     ap.add_argument("--seed", type=int, default=0, help="offset into the seed split")
     ap.add_argument("--split", default="test", choices=list(SEED_SPLITS), help="seed split")
     ap.add_argument("--config", default=None, help="training config YAML whose env options to use")
-    ap.add_argument("--randomize", action="store_true", help="randomized episodes (default distribution)")
-    ap.add_argument("--option", action="append", default=[], help="env option key=value (YAML value), repeatable")
+    ap.add_argument(
+        "--randomize", action="store_true", help="randomized episodes (default distribution)"
+    )
+    ap.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        help="env option key=value (YAML value), repeatable",
+    )
     ap.add_argument("--out", default="runs/eval", help="output folder for tables and figures")
     args = ap.parse_args(argv)
     try:
@@ -350,8 +429,14 @@ def main(argv: list[str] | None = None) -> int:
             env_options.setdefault("randomize", True)
         env_options.update(_parse_options(args.option))
         EnvConfig.from_options(**env_options)
-        evaluate(args.policy or ["expert", "zero", "random"], env_options, args.episodes, args.seed, args.split,
-                 Path(args.out))
+        evaluate(
+            args.policy or ["expert", "zero", "random"],
+            env_options,
+            args.episodes,
+            args.seed,
+            args.split,
+            Path(args.out),
+        )
     except ValueError as exc:
         print(f"error: {exc}")
         return 2

@@ -86,7 +86,14 @@ class ExpertPolicy(Policy):
         g = self.position_gain
         w = np.where(f["nbr_mask"], f["nbr_weight"], 0.0) * g
         return self.law.local(
-            f["qd"], g * f["offset"], f["nbr_rel"], w, f["sensed_rel"], f["sensed_mask"], M=M, Cqd=Cqd
+            f["qd"],
+            g * f["offset"],
+            f["nbr_rel"],
+            w,
+            f["sensed_rel"],
+            f["sensed_mask"],
+            M=M,
+            Cqd=Cqd,
         )
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:

@@ -297,7 +297,10 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
         rec = bench_ppo_split(spec["num_envs"], spec.get("n_steps", 64), spec.get("iterations", 2))
     else:
         raise ValueError(f"unknown benchmark {name!r}")
-    return {"name": name, "threads": spec["threads"], **rec, "peak_rss_mb": peak_rss_mb()}
+    rec = {"name": name, "threads": spec["threads"], **rec, "peak_rss_mb": peak_rss_mb()}
+    if spec.get("numpy_path"):
+        rec["numpy_path"] = True
+    return rec
 
 
 # ----------------------------------------------------------------------------- parent
@@ -309,6 +312,8 @@ def run_child(spec: dict[str, Any], script: Path | None = None, timeout: float =
     threads = spec["threads"]
     for var in THREAD_VARS:
         env[var] = str(threads)
+    if spec.get("numpy_path"):
+        env["SETAGG_NUMBA"] = "0"  # the numpy path of the core (what installs without numba get)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
     env.setdefault("SDL_VIDEODRIVER", "dummy")
     cmd = [sys.executable, str(script or Path(__file__)), "--child", json.dumps(spec)]
@@ -346,6 +351,13 @@ def plan(args) -> list[dict[str, Any]]:
     specs.append(
         {"name": "ppo_split", "num_envs": 64, "threads": allc, "seconds": s, "n_steps": 64}
     )
+    if args.numpy:
+        for name, E in (("core-fixed", 1), ("core-fixed", 1024), ("core-collision", 64)):
+            specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})
+            specs[-1]["numpy_path"] = True
+        for name in ("parallel_env", "vec_env"):
+            specs.append({"name": name, "num_envs": 64 if name == "vec_env" else 1})
+            specs[-1].update(threads=1, seconds=s, numpy_path=True)
     if args.only:
         specs = [sp for sp in specs if sp["name"] in args.only]
     return specs
@@ -356,7 +368,11 @@ def _fmt(x: float) -> str:
 
 
 def table(recs: list[dict[str, Any]]) -> str:
-    by = {(r["name"], r.get("num_envs"), r.get("threads")): r for r in recs if "error" not in r}
+    by = {
+        (r["name"], r.get("num_envs"), r.get("threads")): r
+        for r in recs
+        if "error" not in r and not r.get("numpy_path")
+    }
     mpe = by.get(("mpe2", 1, 1))
     rows = [
         f"{'name':<15}{'n':>5}{'E':>6}{'thr':>4}{'agent-steps/s':>15}{'(cpu time)':>12}"
@@ -375,8 +391,8 @@ def table(recs: list[dict[str, Any]]) -> str:
         note = ""
         if "substeps_per_step" in r:
             note = f"substeps/step {r['substeps_per_step']:.2f}"
-        if r.get("compiled") is False:
-            note += " (numpy path)"
+        if r.get("numpy_path"):
+            note += " NUMPY PATH (SETAGG_NUMBA=0)"
         if "rss_before_state_mb" in r:
             note += f"; RSS before the state {r['rss_before_state_mb']:.0f} MB"
         rows.append(
@@ -404,6 +420,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=2.0, help="timed seconds per measurement")
     ap.add_argument("--quick", action="store_true", help="E in {1, 1024} only")
     ap.add_argument("--only", nargs="*", help="benchmark names to run")
+    ap.add_argument(
+        "--numpy", action="store_true", help="also the core without numba (SETAGG_NUMBA=0)"
+    )
     ap.add_argument("--json", metavar="PATH", help="write the records as JSON ('-' = stdout)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -18,6 +18,7 @@ are exact) for large ``n``.
 from __future__ import annotations
 
 import os
+import types
 from typing import Any
 
 import numpy as np
@@ -72,7 +73,7 @@ class FastPlan:
 
 def plan(model: Any, sets: Any) -> FastPlan | None:
     """A :class:`FastPlan` when numba is available and the kernel covers ``model`` and ``sets``."""
-    if not ENABLED or not isinstance(model, dy.TwoLinkArm) or getattr(sets, "dim", None) != 2:
+    if not ENABLED or type(model) is not dy.TwoLinkArm or getattr(sets, "dim", None) != 2:
         return None
     n = sets.n
     kind = np.empty(n, dtype=np.int64)
@@ -161,7 +162,15 @@ def min_pair_distance(q: np.ndarray) -> np.ndarray:
 
 
 if ENABLED:
-    _opts = {"cache": True, "nogil": True}
+    _opts = {"cache": True, "nogil": True, "error_model": "numpy"}  # x/0 -> inf, as numpy
+
+    def _serial_copy(fn):
+        """The same code under another name, so numba's on-disk cache (keyed by the qualified
+        name) keeps its serial and its parallel compilation apart."""
+        g = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial")
+        g.__qualname__ = fn.__qualname__ + "_serial"
+        return g
+
     _arm = numba.njit(**_opts)(dy.arm_qdd)
     _ball = numba.njit(**_opts)(st.ball_offset_factor)
     _box = numba.njit(**_opts)(st.box_project)
@@ -318,7 +327,7 @@ if ENABLED:
     # one function, compiled twice: envs split across threads, or one thread (small batches,
     # where waking threads costs more than it saves)
     _rk4_parallel = numba.njit(parallel=True, **_opts)(_rk4_batch_py)
-    _rk4_serial = numba.njit(**_opts)(_rk4_batch_py)
+    _rk4_serial = numba.njit(**_opts)(_serial_copy(_rk4_batch_py))
 
     def _min_pair_py(q):
         E, n, m = q.shape
@@ -347,7 +356,7 @@ if ENABLED:
         return out
 
     _min_pair_parallel = numba.njit(parallel=True, **_opts)(_min_pair_py)
-    _min_pair_serial = numba.njit(**_opts)(_min_pair_py)
+    _min_pair_serial = numba.njit(**_opts)(_serial_copy(_min_pair_py))
 
     @numba.njit(**_opts)
     def _hold_agent(x, y, vx, vy, tx, ty, th, h):
@@ -391,4 +400,4 @@ if ENABLED:
                 qd_out[e, i, 1] = d
 
     _hold_parallel = numba.njit(parallel=True, **_opts)(_hold_batch_py)
-    _hold_serial = numba.njit(**_opts)(_hold_batch_py)
+    _hold_serial = numba.njit(**_opts)(_serial_copy(_hold_batch_py))

@@ -193,7 +193,9 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
             out["K"] = n - 1
         else:
             modes = (
-                sc.graph.graphs if hasattr(sc.graph, "graphs") else [getattr(sc.graph, "graph", sc.graph)]
+                sc.graph.graphs
+                if hasattr(sc.graph, "graphs")
+                else [getattr(sc.graph, "graph", sc.graph)]
             )
             out["K"] = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
     else:
@@ -467,9 +469,10 @@ class BatchCore:
             order = np.argsort(~mask, axis=-1, kind="stable")[
                 ..., : L.K
             ]  # neighbours first, by index
-            take = lambda a: np.take_along_axis(
-                a, order[..., None] if a.ndim == 4 else order, axis=2
-            )  # noqa: E731
+
+            def take(a: np.ndarray) -> np.ndarray:
+                return np.take_along_axis(a, order[..., None] if a.ndim == 4 else order, axis=2)
+
             relv = ctl.pair_offsets(self.qd)
             nb = np.zeros((E, n, L.K, L.nbr_width))
             mk = take(mask)
@@ -580,6 +583,11 @@ class BatchCore:
             "dist_to_x0": d0,
             "dist_to_own_set": own,
             "min_pair_dist": min_pair_i,
+            "swept_min_pair_dist": (
+                np.broadcast_to(np.asarray(min_d_env, dtype=np.float64), min_pair_i.shape)
+                if np.ndim(min_d_env) == 2 and self.r is not None
+                else min_pair_i
+            ),
             "collided": collided,
             "at_target": success,
             "speed": mt.speeds(self.qd),

@@ -94,18 +94,10 @@ class SetAggregationGymEnv(gymnasium.Env):
 
     def step(self, action: Any):
         nm = self.n * self.m
-        try:
-            raw = np.asarray(action)
-            if raw.dtype.kind not in "biuf":  # strings, objects, complex: refused
-                raise TypeError(raw.dtype)
-            a = raw.astype(np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be numeric, got {action!r}") from exc
+        a = np.asarray(action)
         if a.shape != (nm,):
             raise ValueError(f"action must have shape ({nm},) (n*m), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            bad = sorted({int(i) // self.m for i in np.flatnonzero(~np.isfinite(a))})
-            raise ValueError(f"action must be finite; non-finite entries for agents {bad}")
+        # dtype and finiteness are checked by the core, naming the agents
         _, rew, term, trunc, info = self.batch.step(a.reshape(1, self.n, self.m))
         self._scene.record(info["collided"][0])
         out_info: dict[str, Any] = {}

@@ -142,7 +142,11 @@ class Core:
                 g0 = None if barrier is None else min_pair_distance(q) - barrier[1]
                 if g0 is None or np.all(g0 + barrier[1] >= barrier[0]):
                     qn, qdn = self.rk4_law(law, tt, q, qd, hh, A)
-                    ok = g0 is None or np.all(min_pair_distance(qn) - barrier[1] > 0.5 * g0)
+                    if g0 is not None:  # n = 1: no pair at all (g0 = inf), nothing to check
+                        dn = min_pair_distance(qn)
+                        ok = bool(np.all((dn - barrier[1] > 0.5 * g0) | (g0 == np.inf)))
+                    else:
+                        ok = True
                 else:
                     q1, qd1 = self.rk4_law(law, tt, q, qd, hh, A)
                     qm, qdm = self.rk4_law(law, tt, q, qd, 0.5 * hh, A)

@@ -68,7 +68,9 @@ class SetAggVecEnv(VecEnv):
             )
         a = raw.astype(np.float64)
         if a.shape != (self.num_envs, self.batch.m):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.batch.m}), got {a.shape}")
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, {self.batch.m}), got {a.shape}"
+            )
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.isfinite(a).all(-1))
             raise ValueError(f"actions of slots {bad.tolist()} are not finite")
@@ -119,11 +121,15 @@ class SetAggVecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self._shared, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs
+    ) -> list[Any]:
         fn = getattr(self._shared, method_name, None) or getattr(self.batch, method_name)
         return [fn(*method_args, **method_kwargs) for _ in self._indices(indices)]
 
-    def env_is_wrapped(self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+    def env_is_wrapped(
+        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
         return [False for _ in self._indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
@@ -150,8 +156,12 @@ class SetAggVectorEnv(gymnasium.vector.VectorEnv):
 
         self.single_observation_space = central_observation_space(b)
         self.single_action_space = spaces.Box(-1.0, 1.0, (b.n * b.m,), np.float32)
-        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = gymnasium.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs
+        )
+        self.action_space = gymnasium.vector.utils.batch_space(
+            self.single_action_space, self.num_envs
+        )
         self.render_mode = None
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):

@@ -308,7 +308,9 @@ def test_collision_terminates():
     assert ended is not None and all(term.values())
     hit = [a for a, i in ended.items() if i["collided"]]
     assert len(hit) >= 2, ended
-    assert all(ended[a]["min_pair_dist"] < 2 * 0.2 for a in hit)
+    # flagged at the step where it happens: the swept (continuous) distance is below r even
+    # when the two agents have passed through each other within the control period
+    assert all(ended[a]["swept_min_pair_dist"] < 0.2 for a in hit)
     assert not ended["agent_0"]["diverged"]
 
 

@@ -18,7 +18,7 @@ from setagg_env import sets as st
 from setagg_env.scenarios import Scenario
 
 FUZZ = settings(
-    max_examples=40,
+    max_examples=80,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
     derandomize=True,
@@ -28,7 +28,7 @@ BAD_FLOATS = [0.0, -1.0, np.nan, np.inf, -np.inf]
 coord = hs.floats(-5, 5, allow_nan=False)
 
 
-def maybe_bad(good, one_in=15):
+def maybe_bad(good, one_in=40):
     """``good`` most of the time, one time in ``one_in`` one of the classic bad values."""
     return hs.integers(0, one_in - 1).flatmap(
         lambda i: hs.sampled_from(BAD_FLOATS) if i == 0 else good
@@ -168,9 +168,11 @@ def test_fuzz_env_episode(data):
                 optional={
                     "dt": maybe_bad(hs.floats(0.01, 0.05)),
                     "tau_max": maybe_bad(hs.floats(1, 50)),
-                    "randomize": hs.sampled_from([True, False, {"q0_range": 3.0}, {"foo": 1}]),
-                    "state_bound": hs.sampled_from([5.0, 1e3, -1.0]),
-                    "max_cycles": hs.sampled_from([3, 0]),
+                    "randomize": hs.sampled_from(
+                        [True, False, {"q0_range": 3.0}, True, False, {"foo": 1}]
+                    ),
+                    "state_bound": hs.sampled_from([5.0, 1e3, 1e3, 1e3, -1.0]),
+                    "max_cycles": hs.sampled_from([3, 3, 3, 3, 0]),
                 },
             )
         )
@@ -181,8 +183,11 @@ def test_fuzz_env_episode(data):
         while env.agents:
             for o in obs.values():
                 assert np.all(np.isfinite(o)), "a NaN observation"
-            kind = data.draw(hs.sampled_from(["ok", "ok", "ok", "big", "nan", "shape"]))
-            acts = {a: np.array(data.draw(hs.lists(hs.floats(-3, 3), min_size=sc.m, max_size=sc.m))) for a in env.agents}
+            kind = data.draw(hs.sampled_from(["ok"] * 12 + ["big", "big", "nan", "shape"]))
+            acts = {
+                a: np.array(data.draw(hs.lists(hs.floats(-3, 3), min_size=sc.m, max_size=sc.m)))
+                for a in env.agents
+            }
             if kind == "big":
                 acts[env.agents[0]] = np.full(sc.m, 1e6)
             elif kind == "nan":

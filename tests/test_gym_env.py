@@ -113,7 +113,7 @@ def test_bad_actions():
         e.step(np.array(["1"] * 16))
     a = np.zeros(16)
     a[5] = np.nan
-    with pytest.raises(ValueError, match=r"agents \[2\]"):
+    with pytest.raises(ValueError, match=r"\(env, agent\) \[\(0, 2\)\]"):
         e.step(a)
 
 

@@ -198,7 +198,9 @@ def collision_scenario(seed: int) -> Scenario:
 def test_simulate_never_crosses_r_over_200_random_collision_scenarios():
     ratios, closer = [], 0
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # random graphs may void Theorem 3's hypotheses
+        warnings.simplefilter(
+            "ignore", UserWarning
+        )  # random graphs may void Theorem 3's hypotheses
         for seed in range(200):
             sc = collision_scenario(seed)
             roll = se.simulate(sc)
@@ -292,13 +294,19 @@ def test_vec_env_bad_actions_name_the_slot_and_clipping_is_flagged():
     assert infos[3].get("clipped") and not infos[2].get("clipped")
     e = se.parallel_env()
     e.reset(seed=0)
-    _, _, _, _, info = e.step({a: np.full(2, 3.0) if a == "agent_2" else np.zeros(2) for a in e.agents})
+    _, _, _, _, info = e.step(
+        {a: np.full(2, 3.0) if a == "agent_2" else np.zeros(2) for a in e.agents}
+    )
     assert info["agent_2"]["clipped"] and not info["agent_1"]["clipped"]
 
 
 # ----------------------------------------------------------------------------- 4. reproducibility
 
-OPTS = {"scenario": "collision-star", "randomize": {"q0_range": 6.0, "qd0_range": 0.5}, "max_cycles": 6}
+OPTS = {
+    "scenario": "collision-star",
+    "randomize": {"q0_range": 6.0, "qd0_range": 0.5},
+    "max_cycles": 6,
+}
 
 
 def _digest(env, seed=3, steps=6):
@@ -321,7 +329,7 @@ def _digest(env, seed=3, steps=6):
         return h.hexdigest()
     if hasattr(env, "agent_iter"):  # AEC
         env.reset(seed=seed)
-        for agent in env.agent_iter(max_iter=steps * env.num_agents):
+        for _agent in env.agent_iter(max_iter=steps * env.num_agents):
             o, r, term, trunc, _ = env.last()
             h.update(o.tobytes() + np.float64(r).tobytes())
             env.step(None if term or trunc else rng.uniform(-1.2, 1.2, 2))

@@ -14,8 +14,9 @@ ENV = dict(scenario="fixed", randomize={"q0_range": 5.0}, max_cycles=40)
 
 
 def _cfg(**kw):
-    cfg = load_config(timesteps=2048, num_envs=2, bc_episodes=2, eval_every=1024, eval_episodes=2,
-                      env=ENV)
+    cfg = load_config(
+        timesteps=2048, num_envs=2, bc_episodes=2, eval_every=1024, eval_episodes=2, env=ENV
+    )
     cfg["ppo"].update(n_steps=64, batch_size=256, n_epochs=1)
     cfg["bc_epochs"] = 2
     cfg.update(kw)
@@ -30,7 +31,9 @@ def test_tiny_training_run_writes_model_that_evaluates(tmp_path):
     assert info["bc"]["heldout_action_mse_after"] < info["bc"]["heldout_action_mse_before"]
     res = evaluate(["expert", str(path)], ENV, episodes=3, out=tmp_path / "eval", progress=False)
     assert set(res) == {"expert", "run/model"}
-    assert (tmp_path / "eval" / "results.md").is_file() and (tmp_path / "eval" / "metrics.png").is_file()
+    assert (tmp_path / "eval" / "results.md").is_file() and (
+        tmp_path / "eval" / "metrics.png"
+    ).is_file()
     # resume continues from the checkpoint
     cfg = _cfg(timesteps=3072)
     train(cfg, tmp_path / "resumed", seed=0, resume=str(path), progress=False)

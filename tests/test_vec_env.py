@@ -30,7 +30,7 @@ def test_autoreset_terminal_observation_and_truncation():
     v.seed(5)
     v.reset()
     a = np.full((v.num_envs, 2), 0.3, np.float32)
-    for step in range(12):
+    for _ in range(12):
         prev = v.batch.q.copy()
         obs, rew, done, infos = v.step(a)
     assert done.all()

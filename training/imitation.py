@@ -12,7 +12,9 @@ from baselines.policies import ExpertPolicy
 from setagg_env.batch import BatchCore, EnvConfig
 
 
-def collect_demos(env_options: dict[str, Any], seeds: list[int], gamma: float = 0.99) -> dict[str, np.ndarray]:
+def collect_demos(
+    env_options: dict[str, Any], seeds: list[int], gamma: float = 0.99
+) -> dict[str, np.ndarray]:
     """Expert rollouts on one env per seed (all at once): flattened ``obs (N, d)``,
     ``act (N, m)`` (normalized) and discounted returns ``ret (N,)`` per agent."""
     b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
@@ -35,8 +37,11 @@ def collect_demos(env_options: dict[str, Any], seeds: list[int], gamma: float = 
         acc = rew[t] + gamma * acc
         ret[t] = acc
     d = obs_l[0].shape[-1]
-    return {"obs": np.asarray(obs_l).reshape(-1, d), "act": np.asarray(act_l).reshape(-1, b.m),
-            "ret": ret.reshape(-1).astype(np.float32)}
+    return {
+        "obs": np.asarray(obs_l).reshape(-1, d),
+        "act": np.asarray(act_l).reshape(-1, b.m),
+        "ret": ret.reshape(-1).astype(np.float32),
+    }
 
 
 class _Holder:
@@ -63,9 +68,18 @@ def action_error(model: Any, obs: np.ndarray, act: np.ndarray) -> float:
     return float(np.mean((pred - act) ** 2))
 
 
-def behaviour_clone(model: Any, demos: dict[str, np.ndarray], epochs: int = 30, lr: float = 1e-3,
-                    batch_size: int = 4096, log_std: float | None = -2.0, value_weight: float = 0.5,
-                    seed: int = 0, progress: bool = True, rel_floor: float = 0.01) -> dict[str, float]:
+def behaviour_clone(
+    model: Any,
+    demos: dict[str, np.ndarray],
+    epochs: int = 30,
+    lr: float = 1e-3,
+    batch_size: int = 4096,
+    log_std: float | None = -2.0,
+    value_weight: float = 0.5,
+    seed: int = 0,
+    progress: bool = True,
+    rel_floor: float = 0.01,
+) -> dict[str, float]:
     """Fit the policy's mean action to the expert's (MSE on normalized actions) and, for PPO,
     the value head to the demonstrations' returns; the action error is weighted by
     ``1/(|a_expert| + rel_floor)²`` so that small end-game torques are matched as precisely
@@ -87,7 +101,7 @@ def behaviour_clone(model: Any, demos: dict[str, np.ndarray], epochs: int = 30, 
         perm = th.randperm(N, generator=gen)
         tot = 0.0
         for i in range(0, N, batch_size):
-            idx = perm[i:i + batch_size]
+            idx = perm[i : i + batch_size]
             mean, value = _heads(policy, obs[idx])
             # relative error: the end game needs precision where the expert's torque is tiny
             wgt = 1.0 / (act[idx].abs() + rel_floor) ** 2
@@ -108,9 +122,19 @@ def behaviour_clone(model: Any, demos: dict[str, np.ndarray], epochs: int = 30, 
     return {"loss_first_epoch": first, "loss_last_epoch": last}
 
 
-def dagger(model: Any, teacher: Any, env_options: dict[str, Any], seeds: list[int],
-           demos: dict[str, np.ndarray], rounds: int = 3, epochs: int = 10, lr: float = 1e-3,
-           max_samples: int = 600_000, seed: int = 0, progress: bool = True) -> dict[str, np.ndarray]:
+def dagger(
+    model: Any,
+    teacher: Any,
+    env_options: dict[str, Any],
+    seeds: list[int],
+    demos: dict[str, np.ndarray],
+    rounds: int = 3,
+    epochs: int = 10,
+    lr: float = 1e-3,
+    max_samples: int = 600_000,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, np.ndarray]:
     """DAgger: roll out the current policy on ``seeds``, label the states it visits with
     ``teacher`` (any :class:`~baselines.policies.Policy`; agent-local, so every visited state can
     be labelled), aggregate with ``demos`` and clone again; ``rounds`` times. Fixes the clone's
@@ -131,10 +155,21 @@ def dagger(model: Any, teacher: Any, env_options: dict[str, Any], seeds: list[in
             obs, _, term, trunc, _ = b.step(student.act_batch(obs))
             if np.all(term | trunc):
                 break
-        data = {"obs": np.concatenate([data["obs"], *new_o]), "act": np.concatenate([data["act"], *new_a])}
+        data = {
+            "obs": np.concatenate([data["obs"], *new_o]),
+            "act": np.concatenate([data["act"], *new_a]),
+        }
         if len(data["act"]) > max_samples:
             keep = rng.choice(len(data["act"]), max_samples, replace=False)
             data = {k: v[keep] for k, v in data.items()}
-        behaviour_clone(model, {**data, "ret": np.zeros(len(data["act"]), np.float32)}, epochs=epochs, lr=lr,
-                        log_std=None, value_weight=0.0, seed=seed + r, progress=progress)
+        behaviour_clone(
+            model,
+            {**data, "ret": np.zeros(len(data["act"]), np.float32)},
+            epochs=epochs,
+            lr=lr,
+            log_std=None,
+            value_weight=0.0,
+            seed=seed + r,
+            progress=progress,
+        )
     return data
