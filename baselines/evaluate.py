@@ -58,6 +58,7 @@ class EpisodeBatch:
     clipped_frac: np.ndarray
     traj: np.ndarray  # (T, n, m) of episode 0
     t: np.ndarray
+    shift0: np.ndarray  # episode 0's translation of the sets (m,)
 
     def summary(self) -> dict[str, float]:
         tt = self.time_to_eps[np.isfinite(self.time_to_eps)]
@@ -132,6 +133,7 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         clipped_frac=clipped / max(steps, 1),
         traj=np.asarray(traj),
         t=np.asarray(ts),
+        shift0=b.shift[0, 0].copy(),
     )
 
 
@@ -141,8 +143,8 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
 def tune_expert(
     env_options: dict[str, Any],
     seeds: list[int],
-    k_grid=(0.5, 1.0, 2.0, 4.0, 8.0),
-    gain_grid=(0.5, 1.0, 2.0, 4.0, 8.0),
+    k_grid=(0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
+    gain_grid=(0.5, 1.0, 1.5, 2.0, 3.0, 4.0),
 ) -> tuple[ExpertPolicy, dict[str, Any]]:
     """The honest opponent: the scenario's law with its damping ``k`` and one common gain on
     the position terms picked by grid search on training ``seeds`` under the same torque bound.
@@ -310,12 +312,13 @@ def plot_results(
         if tr.shape[-1] == 2:
             if hasattr(x0, "outline"):
                 o = x0.outline()
+                o = o + batches[nm].shift0  # X0 moved with episode 0's sets
                 ax.fill(
                     o[:, 0],
                     o[:, 1],
                     color="tab:green",
                     alpha=0.3,
-                    label="X0 (episode 0 shift not drawn)",
+                    label="X0",
                 )
             for i in range(tr.shape[1]):
                 ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8)
