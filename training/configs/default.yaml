@@ -2,7 +2,7 @@
 # 1. behaviour cloning of the paper's expert (control1, k = 1) on normalized actions, with the
 #    action error weighted relative to the expert's torque (the end game needs precision where
 #    the torque is tiny) and the value head fitted to the demonstrations' returns;
-# 2. one DAgger round (the clone's own states labelled by the expert) against compounding error;
+# 2. three DAgger rounds (the clone's own states labelled by the expert) against compounding error;
 # 3. PPO with a small, linearly decaying learning rate, a KL stop and small exploration noise
 #    (the prototype's naive fine-tuning collapsed without them), reward with a log-distance
 #    precision term and a success bonus; the checkpoint is selected on validation seeds.
@@ -12,7 +12,7 @@ bc_episodes: 32          # expert episodes for the imitation warm start (0 = no 
 bc_epochs: 20
 bc_lr: 0.001
 bc_log_std: -3.0         # exploration noise after cloning (std e^-3 = 0.05 of the normalized action)
-dagger_rounds: 1
+dagger_rounds: 3
 dagger_episodes: 16
 dagger_epochs: 8
 num_envs: 16
