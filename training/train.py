@@ -77,40 +77,28 @@ class ResidualVecEnv(VecEnvWrapper):
 
 
 def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
+    """A fresh SB3 PPO or SAC model with the config's hyperparameters (learning rate decaying
+    linearly to 0)."""
     from stable_baselines3 import PPO, SAC
 
     algo = cfg["algo"]
-    if algo == "ppo":
-        p = dict(cfg["ppo"])
-        net = p.pop("net_arch")
-        lr = p.pop("learning_rate")
-        return PPO(
-            "MlpPolicy",
-            venv,
-            learning_rate=linear_schedule(lr),
-            seed=seed,
-            verbose=0,
-            tensorboard_log=tb,
-            device="cpu",
-            policy_kwargs={"net_arch": net},
-            **p,
-        )
-    if algo == "sac":
-        p = dict(cfg["sac"])
-        net = p.pop("net_arch")
-        lr = p.pop("learning_rate")
-        return SAC(
-            "MlpPolicy",
-            venv,
-            learning_rate=linear_schedule(lr),
-            seed=seed,
-            verbose=0,
-            tensorboard_log=tb,
-            device="cpu",
-            policy_kwargs={"net_arch": net},
-            **p,
-        )
-    raise ValueError(f"--algo must be ppo or sac, got {algo!r}")
+    classes = {"ppo": PPO, "sac": SAC}
+    if algo not in classes:
+        raise ValueError(f"--algo must be ppo or sac, got {algo!r}")
+    p = dict(cfg[algo])
+    net = p.pop("net_arch")
+    lr = p.pop("learning_rate")
+    return classes[algo](
+        "MlpPolicy",
+        venv,
+        learning_rate=linear_schedule(lr),
+        seed=seed,
+        verbose=0,
+        tensorboard_log=tb,
+        device="cpu",
+        policy_kwargs={"net_arch": net},
+        **p,
+    )
 
 
 def _callback(
