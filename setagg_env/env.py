@@ -119,14 +119,18 @@ class SetAggregationEnv(ParallelEnv):
         t = bool(term[0])
         tr = bool(trunc[0])
         out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
+        # one tolist() per key: Python bool/int/float per agent (or one per env)
+        cols = {k: np.asarray(v[0]).tolist() for k, v in info.items()}
+        rews = rew[0].tolist()
+        t_now = float(self.batch.t[0])
         for a in live:
             i = self._index[a]
             out_obs[a] = obs[i].copy()
-            out_rew[a] = float(rew[0, i])
+            out_rew[a] = rews[i]
             out_term[a] = t
             out_trunc[a] = tr
-            out_info[a] = {k: _scalar(v[0], i) for k, v in info.items()}
-            out_info[a]["t"] = float(self.batch.t[0])
+            out_info[a] = {k: (c[i] if isinstance(c, list) else c) for k, c in cols.items()}
+            out_info[a]["t"] = t_now
         if t or tr:
             self.agents = []
         if self.render_mode == "human":
@@ -221,15 +225,6 @@ class SceneRenderer:
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
-
-
-def _scalar(v: np.ndarray, i: int):
-    x = v[i] if np.ndim(v) >= 1 else v
-    if isinstance(x, np.bool_ | bool):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    return float(x)
 
 
 def _outlines(sets) -> list[np.ndarray]:
