@@ -7,6 +7,7 @@ where each row is one agent's observation — a row's action depends on that row
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,12 @@ from setagg_env import control as ctl
 
 
 def _unwrap(env: Any) -> Any:
-    """The ``SetAggregationEnv`` (or anything with ``.batch``) under wrappers."""
+    """The ``SetAggregationEnv`` (or anything with ``.batch``) under wrappers; a bare
+    :class:`~setagg_env.batch.BatchCore` is accepted as is."""
+    from setagg_env.batch import BatchCore
+
+    if isinstance(env, BatchCore):
+        return SimpleNamespace(batch=env)
     e = env
     for _ in range(20):
         if hasattr(e, "batch"):

@@ -19,7 +19,7 @@ def collect_demos(
     ``act (N, m)`` (normalized) and discounted returns ``ret (N,)`` per agent."""
     b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
     b.reset(seeds=list(seeds))
-    expert = ExpertPolicy(_Holder(b))
+    expert = ExpertPolicy(b)
     obs_l, act_l, rew_l = [], [], []
     obs = b.observe()
     for _ in range(b.max_cycles):
@@ -42,11 +42,6 @@ def collect_demos(
         "act": np.asarray(act_l).reshape(-1, b.m),
         "ret": ret.reshape(-1).astype(np.float32),
     }
-
-
-class _Holder:
-    def __init__(self, batch: BatchCore) -> None:
-        self.batch = batch
 
 
 def _heads(policy: Any, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
