@@ -36,6 +36,10 @@ ENABLED = numba is not None and os.environ.get("SETAGG_NUMBA", "1") not in ("0",
 
 CELL_LIST_MIN_N = 48  # from this many agents on, avoidance pairs come from a cell list
 PARALLEL_MIN_AGENTS = 2048  # batches of at least E·n agents are split across threads
+BLOCK = 128  # envs per block of the vectorised kernel (its SoA scratch: 20 × n × BLOCK floats)
+BLOCK_MIN_E = 16  # batches of at least this many envs (and n ≤ BLOCK_MAX_N) take the block kernel
+BLOCK_MAX_N = 256
+SINCOS_MAX = 1e6  # |q_y| up to which the vectorised sincos is used (libm beyond)
 
 BALL, BOX = 0, 1
 
@@ -116,7 +120,15 @@ def rk4_law(
     r = float(law.r) if avoid else 0.5
     q_out = np.empty_like(q)
     qd_out = np.empty_like(qd)
-    kernel = _rk4_parallel if q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS else _rk4_serial
+    par = q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS
+    cell = avoid and fp.n >= CELL_LIST_MIN_N
+    if q.shape[0] >= BLOCK_MIN_E and fp.n <= BLOCK_MAX_N and not cell:
+        (_block_parallel if par else _block_serial)(
+            q, qd, float(h), fp.theta, fp.kind, fp.p1, fp.p2, ptr, idx, w, deg, float(law.k),
+            R, r, avoid, q_out, qd_out,
+        )  # fmt: skip
+        return q_out, qd_out
+    kernel = _rk4_parallel if par else _rk4_serial
     kernel(
         q,
         qd,
@@ -133,7 +145,7 @@ def rk4_law(
         R,
         r,
         avoid,
-        avoid and fp.n >= CELL_LIST_MIN_N,
+        cell,
         q_out,
         qd_out,
         fp.scratch(q.shape[0]),
@@ -171,7 +183,12 @@ if ENABLED:
         g.__qualname__ = fn.__qualname__ + "_serial"
         return g
 
-    _arm = numba.njit(**_opts)(dy.arm_qdd)
+    _arm_cs = numba.njit(**_opts)(dy.arm_qdd_cs)
+
+    @numba.njit(**_opts)
+    def _arm(t1, t2, t3, qy, vx, vy, tx, ty):  # dynamics.arm_qdd (libm cos/sin)
+        return _arm_cs(t1, t2, t3, np.cos(qy), np.sin(qy), vx, vy, tx, ty)
+
     _ball = numba.njit(**_opts)(st.ball_offset_factor)
     _box = numba.njit(**_opts)(st.box_project)
     _law = numba.njit(**_opts)(ctl.set_consensus_torque)
@@ -328,6 +345,176 @@ if ENABLED:
     # where waking threads costs more than it saves)
     _rk4_parallel = numba.njit(parallel=True, **_opts)(_rk4_batch_py)
     _rk4_serial = numba.njit(**_opts)(_serial_copy(_rk4_batch_py))
+
+    # ---- the block kernel: BLOCK envs at a time in structure-of-arrays scratch ``(·, n, B)``,
+    # every inner loop over the B envs of a block and free of calls and branches, so LLVM
+    # vectorises it (AVX2/AVX-512). Same law, projection and model functions, compiled with FMA
+    # contraction and reciprocal division allowed (no nnan/ninf: NaN still propagates).
+    _vopts = dict(_opts, fastmath={"contract", "arcp"})
+    _arm_cs_v = numba.njit(**_vopts)(dy.arm_qdd_cs)
+    _ball_v = numba.njit(**_vopts)(st.ball_offset_factor)
+    _box_v = numba.njit(**_vopts)(st.box_project)
+    _law_v = numba.njit(**_vopts)(ctl.set_consensus_torque)
+    _bf_v = numba.njit(**_vopts)(ctl._barrier_factor)
+
+    # fdlibm's __kernel_sin / __kernel_cos coefficients and its two-part π/2 (pio2_1 + pio2_1t)
+    _S = (
+        -1.66666666666666324348e-01,
+        8.33333333332248946124e-03,
+        -1.98412698298579493134e-04,
+        2.75573137070700676789e-06,
+        -2.50507602534068634195e-08,
+        1.58969099521155010221e-10,
+    )
+    _C = (
+        4.16666666666666019037e-02,
+        -1.38888888888741095749e-03,
+        2.48015872894767294178e-05,
+        -2.75573143513906633035e-07,
+        2.08757232129817482790e-09,
+        -1.13596475577881948265e-11,
+    )
+    _PIO2 = (1.57079632673412561417e00, 6.07710050650619224932e-11)  # pio2_1 (33 bits), pio2_1t
+    _INV_PIO2 = 6.36619772367581382433e-01  # fmt: skip
+
+    @numba.njit(**_vopts)
+    def sincos(x):
+        """``(sin x, cos x)`` without libm: Cody–Waite reduction by π/2 and fdlibm's kernel
+        polynomials, branch-free so that loops calling it vectorise. Within 2 ulp of libm for
+        ``|x| ≤ SINCOS_MAX`` (tests/test_speed_paths.py); NaN and ±inf give NaN."""
+        kq = np.floor(x * _INV_PIO2 + 0.5)
+        y = (x - kq * _PIO2[0]) - kq * _PIO2[1]  # k·pio2_1 exact for |k| < 2^20
+        z = y * y
+        ps = _S[1] + z * (_S[2] + z * (_S[3] + z * (_S[4] + z * _S[5])))
+        sn = y + y * z * (_S[0] + z * ps)
+        pc = _C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * _C[5]))))
+        cs = 1.0 - 0.5 * z + z * z * pc
+        quad = kq - 4.0 * np.floor(kq * 0.25)  # k mod 4, as a float
+        odd = quad == 1.0 or quad == 3.0
+        s_out = cs if odd else sn
+        c_out = sn if odd else cs
+        s_out = -s_out if quad >= 2.0 else s_out
+        c_out = -c_out if (quad == 1.0 or quad == 2.0) else c_out
+        return s_out, c_out
+
+    @numba.njit(**_vopts)
+    def _bstage(X, Y, VX, VY, AX, AY, SN, CS, B, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r,
+                avoid):  # fmt: skip
+        """``q̈ (AX, AY)`` of every agent of a block of ``B`` envs at the stage state."""
+        n = X.shape[0]
+        R2 = R * R
+        for i in range(n):
+            for b in range(B):
+                SN[i, b], CS[i, b] = sincos(Y[i, b])
+            for b in range(B):
+                if not abs(Y[i, b]) <= SINCOS_MAX and np.isfinite(Y[i, b]):
+                    SN[i, b] = np.sin(Y[i, b])
+                    CS[i, b] = np.cos(Y[i, b])
+        for i in range(n):
+            tx = AX[i]  # the torque accumulates here, then q̈ replaces it
+            ty = AY[i]
+            di = deg[i]
+            for b in range(B):
+                tx[b] = di * X[i, b]
+                ty[b] = di * Y[i, b]
+            for t in range(ptr[i], ptr[i + 1]):  # the graph term Σ_j a_ij (q_i − q_j)
+                j = idx[t]
+                a = w[t]
+                for b in range(B):
+                    tx[b] -= a * X[j, b]
+                    ty[b] -= a * Y[j, b]
+            if kind[i] == BALL:
+                c0 = p1[i, 0]
+                c1 = p1[i, 1]
+                rad = p2[i, 0]
+                for b in range(B):
+                    d0 = X[i, b] - c0
+                    d1 = Y[i, b] - c1
+                    f = _ball_v(d0 * d0 + d1 * d1, rad)
+                    tx[b] = _law_v(k, VX[i, b], d0 * f, tx[b])
+                    ty[b] = _law_v(k, VY[i, b], d1 * f, ty[b])
+            else:
+                lo0 = p1[i, 0]
+                lo1 = p1[i, 1]
+                hi0 = p2[i, 0]
+                hi1 = p2[i, 1]
+                for b in range(B):
+                    e0 = X[i, b] - _box_v(X[i, b], lo0, hi0)
+                    e1 = Y[i, b] - _box_v(Y[i, b], lo1, hi1)
+                    tx[b] = _law_v(k, VX[i, b], e0, tx[b])
+                    ty[b] = _law_v(k, VY[i, b], e1, ty[b])
+            if avoid:  # control3: all pairs (the block kernel serves n < CELL_LIST_MIN_N)
+                for j in range(n):
+                    if j != i:
+                        for b in range(B):
+                            r0 = X[i, b] - X[j, b]
+                            r1 = Y[i, b] - Y[j, b]
+                            sq = r0 * r0 + r1 * r1
+                            f = _bf_v(sq, R, r)
+                            tx[b] -= f * r0 if sq < R2 else 0.0
+                            ty[b] -= f * r1 if sq < R2 else 0.0
+            t1 = theta[i, 0]
+            t2 = theta[i, 1]
+            t3 = theta[i, 2]
+            for b in range(B):
+                AX[i, b], AY[i, b] = _arm_cs_v(
+                    t1, t2, t3, CS[i, b], SN[i, b], VX[i, b], VY[i, b], tx[b], ty[b]
+                )
+
+    def _block_py(q, qd, h, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid, q_out, qd_out):
+        E, n, _ = q.shape
+        hh = 0.5 * h
+        h6 = h / 6.0
+        nblk = (E + BLOCK - 1) // BLOCK
+        for blk in numba.prange(nblk):
+            e0 = blk * BLOCK
+            B = min(BLOCK, E - e0)
+            buf = np.empty((16, n, B))
+            qx, qy, vx, vy = buf[0], buf[1], buf[2], buf[3]
+            ax, ay, sn, cs = buf[4], buf[5], buf[6], buf[7]
+            X, Y, VX, VY = buf[8], buf[9], buf[10], buf[11]
+            QX, QY, WX, WY = buf[12], buf[13], buf[14], buf[15]
+            args = (theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid)
+            for b in range(B):
+                for i in range(n):
+                    qx[i, b] = q[e0 + b, i, 0]
+                    qy[i, b] = q[e0 + b, i, 1]
+                    vx[i, b] = qd[e0 + b, i, 0]
+                    vy[i, b] = qd[e0 + b, i, 1]
+            _bstage(qx, qy, vx, vy, ax, ay, sn, cs, B, *args)  # k1v
+            for i in range(n):
+                for b in range(B):
+                    QX[i, b] = vx[i, b]
+                    QY[i, b] = vy[i, b]
+                    WX[i, b] = ax[i, b]
+                    WY[i, b] = ay[i, b]
+                    X[i, b] = qx[i, b] + hh * vx[i, b]
+                    Y[i, b] = qy[i, b] + hh * vy[i, b]
+                    VX[i, b] = vx[i, b] + hh * ax[i, b]  # k2x
+                    VY[i, b] = vy[i, b] + hh * ay[i, b]
+            for stage in range(2):  # k2v, k3v
+                _bstage(X, Y, VX, VY, ax, ay, sn, cs, B, *args)
+                c = hh if stage == 0 else h
+                for i in range(n):
+                    for b in range(B):
+                        QX[i, b] += 2 * VX[i, b]
+                        QY[i, b] += 2 * VY[i, b]
+                        WX[i, b] += 2 * ax[i, b]
+                        WY[i, b] += 2 * ay[i, b]
+                        X[i, b] = qx[i, b] + c * VX[i, b]
+                        Y[i, b] = qy[i, b] + c * VY[i, b]
+                        VX[i, b] = vx[i, b] + c * ax[i, b]  # k3x, k4x
+                        VY[i, b] = vy[i, b] + c * ay[i, b]
+            _bstage(X, Y, VX, VY, ax, ay, sn, cs, B, *args)  # k4v
+            for b in range(B):
+                for i in range(n):
+                    q_out[e0 + b, i, 0] = qx[i, b] + h6 * (QX[i, b] + VX[i, b])
+                    q_out[e0 + b, i, 1] = qy[i, b] + h6 * (QY[i, b] + VY[i, b])
+                    qd_out[e0 + b, i, 0] = vx[i, b] + h6 * (WX[i, b] + ax[i, b])
+                    qd_out[e0 + b, i, 1] = vy[i, b] + h6 * (WY[i, b] + ay[i, b])
+
+    _block_parallel = numba.njit(parallel=True, **_vopts)(_block_py)
+    _block_serial = numba.njit(**_vopts)(_serial_copy(_block_py))
 
     def _min_pair_py(q):
         E, n, m = q.shape

@@ -73,19 +73,24 @@ class Lagrangian:
         """Raise if per-agent parameters do not match ``n`` agents."""
 
 
-def arm_qdd(t1, t2, t3, qy, vx, vy, tx, ty):
-    """The two-link arm's ``q̈ = M⁻¹(τ − C q̇)`` in closed form, elementwise: the one
-    implementation, called on arrays by :meth:`TwoLinkArm.accel` and on scalars by the compiled
-    core (:mod:`setagg_env._fast`). Returns ``(q̈_x, q̈_y)``."""
-    c = np.cos(qy)
+def arm_qdd_cs(t1, t2, t3, c, s, vx, vy, tx, ty):
+    """The two-link arm's ``q̈ = M⁻¹(τ − C q̇)`` in closed form, elementwise, from ``c = cos q_y``
+    and ``s = sin q_y``: the one implementation, called on arrays by :meth:`TwoLinkArm.accel`
+    (through :func:`arm_qdd`) and on scalars by the compiled core (:mod:`setagg_env._fast`).
+    Returns ``(q̈_x, q̈_y)``."""
     m11 = t1 + 2 * t2 * c
     m12 = t3 + t2 * c
     m22 = t3
-    h = t2 * np.sin(qy)
+    h = t2 * s
     r0 = tx - (-h * (2 * vx * vy + vy * vy))
     r1 = ty - h * vx * vx
     det = m11 * m22 - m12 * m12
     return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
+
+
+def arm_qdd(t1, t2, t3, qy, vx, vy, tx, ty):
+    """:func:`arm_qdd_cs` at the joint angle ``q_y`` (arrays or scalars)."""
+    return arm_qdd_cs(t1, t2, t3, np.cos(qy), np.sin(qy), vx, vy, tx, ty)
 
 
 class TwoLinkArm(Lagrangian):
@@ -271,6 +276,7 @@ __all__ = [
     "PointMass",
     "TwoLinkArm",
     "arm_qdd",
+    "arm_qdd_cs",
     "dynamics_from_dict",
     "min_mass_eigenvalue",
 ]

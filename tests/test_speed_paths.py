@@ -93,3 +93,80 @@ def test_compiled_cell_list_equals_all_pairs():
     b = plain.rk4_law(sc.law, 0.0, q, qd, 1e-3)
     np.testing.assert_allclose(a[0], b[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a[1], b[1], rtol=0, atol=1e-10)
+
+
+@pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
+def test_vectorised_sincos_matches_libm():
+    rng = np.random.default_rng(0)
+    x = np.concatenate(
+        [
+            rng.uniform(-10, 10, 20000),
+            rng.uniform(-_fast.SINCOS_MAX, _fast.SINCOS_MAX, 20000),
+            np.arange(-400, 400) * (np.pi / 4),  # quadrant boundaries
+            np.arange(-400, 400) * (np.pi / 2) + 1e-9,
+            [0.0, -0.0, 1e-300, 5e-324, np.pi, -np.pi, _fast.SINCOS_MAX],
+        ]
+    )
+    s, c = np.vectorize(_fast.sincos)(x)
+    np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=5e-16)
+    np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=5e-16)
+    with np.errstate(invalid="ignore"):
+        bad = np.vectorize(_fast.sincos)(np.array([np.nan, np.inf, -np.inf]))
+    assert np.isnan(bad).all()
+
+
+def _mixed_collision_scenario(n: int = 8) -> sa.Scenario:
+    """Balls and boxes, a ring graph and control3: every branch of the compiled stages."""
+    sets = [
+        sa.sets.Box([-2, -1], [2, 3]) if i % 2 else sa.sets.Ball([0.5, 0], 2.5) for i in range(n)
+    ]
+    return sa.Scenario(
+        sa.dynamics.TwoLinkArm(),
+        sets,
+        sa.graphs.from_edges(n, [(i, (i + 1) % n) for i in range(n)]),
+        jittered_grid(n, spacing=1.0)[0] * 3.0,
+        np.zeros((n, 2)),
+        ctl.CollisionAvoiding(k=1.0, R=2.0, r=0.2),
+    )
+
+
+@pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
+@pytest.mark.parametrize("E", [_fast.BLOCK_MIN_E, 300])
+@pytest.mark.parametrize("case", ["fixed", "collision-complete", "mixed"])
+def test_block_kernel_equals_numpy_and_scalar_kernel(case, E):
+    """The vectorised block kernel (E ≥ BLOCK_MIN_E; 300 envs = 2 full blocks and a ragged one)
+    gives the numpy stages' step and the per-env compiled kernel's, over many envs."""
+    sc = _mixed_collision_scenario() if case == "mixed" else sa.make_scenario(case)
+    fast, plain = sc.core(), sc.core()
+    plain._fast = None
+    rng = np.random.default_rng(1)
+    jitter = 3.0 if case == "fixed" else 0.3  # collision cases: pairs stay > r apart
+    q = sc.q0 + rng.uniform(-jitter, jitter, (E, sc.n, 2))
+    qd = rng.normal(0, 2, (E, sc.n, 2))
+    q[:, :, 1] += rng.choice([0.0, 40.0, -60.0], size=(E, sc.n), p=[0.8, 0.1, 0.1])  # far turns
+    A = fast.adjacency(0.0)
+    blk = fast.rk4_law(sc.law, 0.0, q, qd, 0.01, A)
+    ref = plain.rk4_law(sc.law, 0.0, q, qd, 0.01, A)
+    scalar = _fast._rk4_serial  # the per-env kernel, as taken for E < BLOCK_MIN_E
+    one = [fast.rk4_law(sc.law, 0.0, q[e : e + 1], qd[e : e + 1], 0.01, A) for e in range(3)]
+    for got, want in zip(blk, ref):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-11)
+    for e, (qe, qde) in enumerate(one):
+        np.testing.assert_allclose(blk[0][e], qe[0], rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(blk[1][e], qde[0], rtol=1e-12, atol=1e-11)
+    assert callable(scalar)
+
+
+@pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
+def test_block_kernel_keeps_envs_apart_and_propagates_nan():
+    sc = sa.make_scenario("collision-complete")
+    core = sc.core()
+    E = 40
+    q = sc.q0 + np.random.default_rng(2).uniform(-0.3, 0.3, (E, sc.n, 2))
+    qd = np.zeros_like(q)
+    clean = core.rk4_law(sc.law, 0.0, q, qd, 0.01)
+    q[7, 3, 1] = np.nan
+    dirty = core.rk4_law(sc.law, 0.0, q, qd, 0.01)
+    others = np.arange(E) != 7
+    np.testing.assert_array_equal(dirty[0][others], clean[0][others])
+    assert np.isnan(dirty[0][7]).any() and np.isnan(dirty[1][7, 3]).all()
