@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _fast_env as fe
 from . import control as ctl
 from . import graphs as gr
 from . import metrics as mt
@@ -362,6 +363,10 @@ class BatchCore:
         self.params = self.model.params(self.n)
         self.layout = ObsLayout(self.m, o["K"], o["S"], self.params.shape[-1])
         self.x0 = fast_x0(sc.x0() or sc.hull_x0())
+        self._x0_rings = (
+            fe.polygon_rings(self.x0.vertices) if isinstance(self.x0, st.ConvexPolygon) else None
+        )
+        self._fast_env = fe.ENABLED  # compiled observation/reward glue (``_fast_env``)
         self.core = sc.core()
         E, n, m = self.num_envs, self.n, self.m
         self.q = np.zeros((E, n, m))
@@ -372,15 +377,19 @@ class BatchCore:
         self.A_env: np.ndarray | None = None  # (E, n, n) per-episode graphs
         self.rngs = [np.random.default_rng() for _ in range(E)]
         self._eye = np.eye(n, dtype=bool)
+        g = sc.graph
+        self._A_fixed = (  # read-only broadcast of a fixed graph, built once
+            np.broadcast_to(g.adjacency(0.0), (E, n, n)) if g.is_fixed else None
+        )
 
     # -- time-varying pieces
     def adjacency(self) -> np.ndarray:
         """Current ``(E, n, n)`` adjacency (graph at each env's time)."""
         if self.A_env is not None:
             return self.A_env
+        if self._A_fixed is not None:
+            return self._A_fixed
         g = self.scenario.graph
-        if g.is_fixed:
-            return np.broadcast_to(g.adjacency(0.0), (self.num_envs, self.n, self.n))
         if hasattr(g, "mode"):
             return g.adjacency(self.t + 1e-9 * self.dt)
         return np.stack([g.adjacency(float(ti)) for ti in self.t])  # continuously varying weights
@@ -452,17 +461,27 @@ class BatchCore:
                 self.A_env[e] = _random_graph(rz.graph, n, rz.graph_param, rng).A
 
     # -- observation
-    def observe(self, A: np.ndarray | None = None, dtype: Any = np.float32) -> np.ndarray:
+    def observe(
+        self, A: np.ndarray | None = None, dtype: Any = np.float32, off: np.ndarray | None = None
+    ) -> np.ndarray:
         """Observations ``(E, n, obs_size)`` float32 (layout in the module docstring);
-        ``dtype=np.float64`` gives the same values unrounded (for exact reference checks)."""
+        ``dtype=np.float64`` gives the same values unrounded (for exact reference checks).
+        ``off``: :meth:`offset` of the current state, if already computed."""
         E, n, m = self.num_envs, self.n, self.m
         L = self.layout
         A = self.adjacency() if A is None else A
+        off = self.offset(self.q) if off is None else off
+        dtype = np.dtype(dtype)
+        if self._fast_env and dtype in (np.float32, np.float64):
+            out = np.empty((E, n, L.size), dtype=dtype)
+            R2 = 0.0 if self.R is None else float(self.R) ** 2
+            fe.observe(self.q, self.qd, off, A, self.params, L.K, L.S, R2, out)
+            return out
         out = np.zeros((E, n, L.size), dtype=np.float64)
         sl = L.slices()
         out[..., sl["q"]] = self.q
         out[..., sl["qd"]] = self.qd
-        out[..., sl["offset"]] = self.offset(self.q)
+        out[..., sl["offset"]] = off
         rel = ctl.pair_offsets(self.q)  # (E, n, n, m)
         if L.K:
             mask = A > 0
@@ -512,12 +531,15 @@ class BatchCore:
             for _ in range(self.substeps):
                 q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
                 if self.r is not None:
-                    min_d = np.fmin(min_d, segment_min_pair_distance(q, q_new, per_agent=True))
+                    if self._fast_env:
+                        fe.swept_min(q, q_new, min_d)  # fmin into min_d, compiled
+                    else:
+                        d = segment_min_pair_distance(q, q_new, per_agent=True)
+                        min_d = np.fmin(min_d, d)
                 q, qd = q_new, qd_new
-        bad = ~(np.isfinite(q).all((-1, -2)) & np.isfinite(qd).all((-1, -2)))
-        bad |= (np.abs(q).max((-1, -2)) > self.state_bound) | (
-            np.abs(qd).max((-1, -2)) > self.state_bound
-        )
+        # non-finite or beyond state_bound (|x| <= bound is False for NaN and inf)
+        sb = self.state_bound
+        bad = ~((np.abs(q) <= sb).all((-1, -2)) & (np.abs(qd) <= sb).all((-1, -2)))
         if np.any(bad):  # keep the last finite state: never a NaN observation
             q = np.where(bad[:, None, None], self.q, q)
             qd = np.where(bad[:, None, None], self.qd, qd)
@@ -525,8 +547,9 @@ class BatchCore:
         self.t = self.t + self.dt
         self.steps = self.steps + 1
         A_new = self.adjacency()
-        obs = self.observe(A_new)
-        reward, info = self.reward(a, A, min_d)
+        off = self.offset(q)
+        obs = self.observe(A_new, off=off)
+        reward, info = self.reward(a, A, min_d, off=off)
         info["clipped"] = clipped
         info["diverged"] = bad
         collided_env = info["collided"].any(-1)
@@ -536,25 +559,54 @@ class BatchCore:
         truncated = (self.steps >= self.max_cycles) & ~terminated
         return obs, reward, terminated, truncated, info
 
+    def dist_to_x0(self, q: np.ndarray) -> np.ndarray:
+        """``‖q_i‖_X0`` per agent ``(E, n)`` (X₀ moved by each env's shift), with
+        :func:`fast_x0`'s polygon where it has one (compiled with numba)."""
+        shift = self.shift if self.rand is not None else None
+        if self._x0_rings is None:
+            return mt.dist_to_x0(q, self.x0, shift)
+        x = q if shift is None else q - shift
+        if not self._fast_env:
+            return fe.polygon_distance_np(x, self._x0_rings)
+        out = np.empty(x.shape[:-1])
+        fe.polygon_distance(
+            np.ascontiguousarray(x).reshape(-1, 2), *self._x0_rings, out.reshape(-1)
+        )
+        return out
+
     def reward(
-        self, a: np.ndarray, A: np.ndarray, min_d_env: np.ndarray
+        self,
+        a: np.ndarray,
+        A: np.ndarray,
+        min_d_env: np.ndarray,
+        off: np.ndarray | None = None,
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward terms and metrics per agent ``(E, n)`` (see :class:`RewardWeights`).
         ``min_d_env``: the smallest pair distance swept during the step (continuous collision
-        detection), per agent ``(E, n)`` or per env ``(E,)``."""
+        detection), per agent ``(E, n)`` or per env ``(E,)``; ``off``: :meth:`offset` of the
+        current state, if already computed."""
         w = self.reward_w
         q = self.q
-        d0 = mt.dist_to_x0(q, self.x0, self.shift if self.rand is not None else None)
-        own = np.sqrt(np.einsum("...m,...m->...", self.offset(q), self.offset(q)))
-        rel = ctl.pair_offsets(q)
-        dist = np.sqrt(np.einsum("eijm,eijm->eij", rel, rel))
-        mask = A > 0
-        deg = mask.sum(-1)
-        nbr = np.where(deg > 0, (dist * mask).sum(-1) / np.maximum(deg, 1), 0.0)
-        dist_off = np.where(self._eye, np.inf, dist)
-        min_pair_i = dist_off.min(-1)
+        off = self.offset(q) if off is None else off
+        d0 = self.dist_to_x0(q)
+        own = np.sqrt(np.einsum("...m,...m->...", off, off))
+        if self._fast_env:
+            shape = q.shape[:-1]
+            nbr, min_pair_i, spread = np.empty(shape), np.empty(shape), np.empty(shape)
+            n_col = np.empty(shape, dtype=np.int64)
+            r = -1.0 if self.r is None else float(self.r)  # r < 0: no pair counts
+            fe.pair_terms(q, A, r, nbr, min_pair_i, n_col, spread)
+        else:
+            rel = ctl.pair_offsets(q)
+            dist = np.sqrt(np.einsum("eijm,eijm->eij", rel, rel))
+            mask = A > 0
+            deg = mask.sum(-1)
+            nbr = np.where(deg > 0, (dist * mask).sum(-1) / np.maximum(deg, 1), 0.0)
+            dist_off = np.where(self._eye, np.inf, dist)
+            min_pair_i = dist_off.min(-1)
+            spread = dist.max(-1)
+            n_col = (dist_off < self.r).sum(-1) if self.r is not None else np.zeros_like(deg)
         if self.r is not None:
-            n_col = (dist_off < self.r).sum(-1)
             collided = n_col > 0
             swept = np.asarray(min_d_env)
             if swept.ndim == 1:  # per env: flag the agents that end near another one
@@ -562,10 +614,9 @@ class BatchCore:
             else:  # per agent: a pair that passed through each other within the step
                 collided |= swept < self.r
         else:
-            n_col = np.zeros_like(deg)
-            collided = np.zeros(deg.shape, dtype=bool)
+            collided = np.zeros(n_col.shape, dtype=bool)
         effort = np.einsum("...m,...m->...", a, a)
-        success = self.at_target(d0, dist.max(-1))
+        success = self.at_target(d0, spread)
         terms = {
             "r_x0": -w.x0 * d0,
             "r_x0_log": -w.x0_log * np.log1p(d0 / (0.2 * self.eps)),

@@ -1,0 +1,230 @@
+"""Compiled observation and reward pieces of :class:`setagg_env.batch.BatchCore` (numba).
+
+Loops over envs, agents and pairs that replace the per-step numpy glue (slot ordering, pair
+distances, the X₀ polygon distance, swept pair distances) when ``setagg_env._fast.ENABLED``
+(``SETAGG_NUMBA=0`` turns them off, and the numpy path of ``batch.py`` runs instead). Every
+formula is an elementwise function below, called on scalars by the kernels and on arrays by
+the numpy path, so each stays one implementation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _fast
+
+ENABLED = _fast.ENABLED
+SORT_INSERTION_MAX_N = 64  # sensed slots: insertion sort up to this many agents, merge sort above
+
+
+# ------------------------------------------------------------------ elementwise (arrays or scalars)
+
+
+def segment_param(wx, wy, ex, ey, l2s):
+    """Clipped parameter ``t ∈ [0, 1]`` of the point nearest to ``w`` on the segment ``t·e``
+    (``l2s = ‖e‖²``, 1 for a degenerate edge)."""
+    return np.minimum(np.maximum((wx * ex + wy * ey) / l2s, 0.0), 1.0)
+
+
+def edge_cross(wx, wy, ex, ey):
+    """``e × w``: ≥ 0 when ``w`` lies left of the edge (inside a CCW polygon's half-plane)."""
+    return ex * wy - ey * wx
+
+
+def swept_param(a, b):
+    """Clipped time ``s ∈ [0, 1]`` of the smallest ``‖d0 + s·dd‖`` (``a = dd·dd``, ``b = d0·dd``);
+    0 for a pair that does not move relative to each other (``a = 0`` implies ``b = 0``)."""
+    return np.minimum(np.maximum(-b / np.maximum(a, 5e-324), 0.0), 1.0)
+
+
+def polygon_rings(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(P0, E, L2s)`` of a closed CCW ring: edge starts ``(2, K)``, edge vectors ``(2, K)``
+    (coordinate-major) and squared lengths ``(K,)`` (1 where an edge is degenerate)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    E = np.roll(v, -1, axis=0) - v
+    L2 = E[:, 0] * E[:, 0] + E[:, 1] * E[:, 1]
+    return np.ascontiguousarray(v.T), np.ascontiguousarray(E.T), np.where(L2 > 0, L2, 1.0)
+
+
+def polygon_distance_np(x: np.ndarray, rings: tuple[np.ndarray, ...]) -> np.ndarray:
+    """``‖x‖_P`` of a convex polygon ``(P0, E, L2s)`` for points ``x (..., 2)`` (numpy path)."""
+    (ax, ay), (ex, ey), L2s = rings
+    wx = x[..., 0, None] - ax
+    wy = x[..., 1, None] - ay
+    inside = np.all(edge_cross(wx, wy, ex, ey) >= 0.0, axis=-1)
+    t = segment_param(wx, wy, ex, ey, L2s)
+    dx = x[..., 0, None] - (ax + t * ex)
+    dy = x[..., 1, None] - (ay + t * ey)
+    d2 = dx * dx + dy * dy
+    return np.where(inside, 0.0, np.sqrt(d2.min(-1)))
+
+
+if ENABLED:
+    import numba
+
+    _opts = {"cache": True, "nogil": True, "error_model": "numpy"}
+    _seg = numba.njit(**_opts)(segment_param)
+    _cross = numba.njit(**_opts)(edge_cross)
+    _swept = numba.njit(**_opts)(swept_param)
+
+    @numba.njit(**_opts)
+    def polygon_distance(x, P0, Ed, L2s, out):
+        """Compiled :func:`polygon_distance_np` for ``x (N, 2)`` into ``out (N,)``; ``P0``,
+        ``Ed`` as ``(2, K)`` (coordinate-major, so the edge loops vectorise)."""
+        K = P0.shape[1]
+        ax, ay, ex, ey = P0[0], P0[1], Ed[0], Ed[1]
+        d2 = np.empty(K)
+        for p in range(x.shape[0]):
+            px = x[p, 0]
+            py = x[p, 1]
+            neg = 0
+            for k in range(K):
+                neg += not (_cross(px - ax[k], py - ay[k], ex[k], ey[k]) >= 0.0)
+            if neg == 0:
+                out[p] = 0.0
+                continue
+            for k in range(K):
+                t = _seg(px - ax[k], py - ay[k], ex[k], ey[k], L2s[k])
+                dx = px - (ax[k] + t * ex[k])
+                dy = py - (ay[k] + t * ey[k])
+                d2[k] = dx * dx + dy * dy
+            best = d2[0]
+            for k in range(1, K):
+                best = min(best, d2[k])
+            out[p] = np.sqrt(best)
+
+    @numba.njit(**_opts)
+    def observe(q, qd, off, A, params, K, S, R2, out):
+        """Observations ``out (E, n, size)`` (layout of :mod:`setagg_env.batch`; any float
+        dtype): neighbours first by index, then the other agents by index (masked); sensed
+        slots by distance, stable."""
+        E, n, m = q.shape
+        p = params.shape[1]
+        nw = 2 * m + 2
+        b0 = 3 * m
+        s0 = b0 + K * nw
+        c0 = s0 + S * (m + 1)
+        d2 = np.empty(n)
+        order = np.empty(n, dtype=np.int64)
+        for e in range(E):
+            for i in range(n):
+                o = out[e, i]
+                for d in range(m):
+                    o[d] = q[e, i, d]
+                    o[m + d] = qd[e, i, d]
+                    o[2 * m + d] = off[e, i, d]
+                k = 0
+                for pas in range(2):  # neighbours first, then the rest (as a stable argsort)
+                    for j in range(n):
+                        if k >= K:
+                            break
+                        a = A[e, i, j]
+                        mk = 1.0 if a > 0 else 0.0
+                        if (pas == 0) != (mk == 1.0):
+                            continue
+                        base = b0 + k * nw
+                        for d in range(m):
+                            o[base + d] = (q[e, i, d] - q[e, j, d]) * mk
+                            o[base + m + d] = (qd[e, i, d] - qd[e, j, d]) * mk
+                        o[base + 2 * m] = a
+                        o[base + 2 * m + 1] = mk
+                        k += 1
+                for kk in range(k, K):
+                    for d in range(nw):
+                        o[b0 + kk * nw + d] = 0.0
+                if S > 0:
+                    for j in range(n):
+                        s = 0.0
+                        for d in range(m):
+                            r = q[e, i, d] - q[e, j, d]
+                            s += r * r
+                        d2[j] = np.inf if j == i else s
+                    if n <= SORT_INSERTION_MAX_N:
+                        for j in range(n):  # stable insertion sort
+                            v = d2[j]
+                            t = j
+                            while t > 0 and d2[order[t - 1]] > v:
+                                order[t] = order[t - 1]
+                                t -= 1
+                            order[t] = j
+                    else:
+                        order[:] = np.argsort(d2, kind="mergesort")
+                    for s_ in range(S):
+                        base = s0 + s_ * (m + 1)
+                        if s_ >= n:
+                            for d in range(m + 1):
+                                o[base + d] = 0.0
+                            continue
+                        j = order[s_]
+                        near = 1.0 if d2[j] < R2 else 0.0
+                        for d in range(m):
+                            o[base + d] = (q[e, i, d] - q[e, j, d]) * near
+                        o[base + m] = near
+                for d in range(p):
+                    o[c0 + d] = params[i, d]
+
+    @numba.njit(**_opts)
+    def pair_terms(q, A, r, nbr, min_pair, n_col, spread):
+        """Per agent: mean distance to its neighbours ``nbr``, nearest other agent
+        ``min_pair``, agents within ``r`` ``n_col`` (``r < 0``: none) and farthest ``spread``."""
+        E, n, m = q.shape
+        for e in range(E):
+            for i in range(n):
+                s = 0.0
+                deg = 0
+                mn = np.inf
+                mx = -np.inf
+                cnt = 0
+                for j in range(n):
+                    d2 = 0.0
+                    for d in range(m):
+                        x = q[e, i, d] - q[e, j, d]
+                        d2 += x * x
+                    dist = np.sqrt(d2)
+                    if A[e, i, j] > 0:
+                        s += dist
+                        deg += 1
+                    if j != i:
+                        mn = min(mn, dist)
+                        if dist < r:
+                            cnt += 1
+                    mx = max(mx, dist)
+                nbr[e, i] = s / deg if deg > 0 else 0.0
+                min_pair[e, i] = mn
+                n_col[e, i] = cnt
+                spread[e, i] = mx
+
+    @numba.njit(**_opts)
+    def swept_min(q0, q1, out):
+        """``out (E, n) = fmin(out, smallest distance to another agent over the substep)`` with
+        positions moving linearly from ``q0`` to ``q1`` (NaN where a pair is NaN: ignored)."""
+        E, n, m = q0.shape
+        for e in range(E):
+            for i in range(n):
+                best = np.inf
+                nan = False
+                for j in range(n):
+                    if j == i:
+                        continue
+                    a = 0.0
+                    b = 0.0
+                    for d in range(m):
+                        d0 = q0[e, i, d] - q0[e, j, d]
+                        dd = (q1[e, i, d] - q1[e, j, d]) - d0
+                        a += dd * dd
+                        b += d0 * dd
+                    s = _swept(a, b)
+                    c2 = 0.0
+                    for d in range(m):
+                        d0 = q0[e, i, d] - q0[e, j, d]
+                        dd = (q1[e, i, d] - q1[e, j, d]) - d0
+                        c = d0 + s * dd
+                        c2 += c * c
+                    if c2 != c2:
+                        nan = True
+                    elif c2 < best:
+                        best = c2
+                if not nan:  # numpy: fmin(out, nan) keeps out
+                    v = np.sqrt(best)
+                    if v < out[e, i]:
+                        out[e, i] = v
