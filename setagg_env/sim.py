@@ -128,45 +128,132 @@ class Core:
     ):
         """Advance by ``h`` with continuous feedback, splitting at switches.
 
-        With ``barrier=(R, r)`` (control3), step-size control whenever a pair is within ``R``:
-        a substep is accepted only if step doubling agrees to ``tol`` and no pair gap
-        ``‖q_i − q_j‖ − r`` shrinks by more than half, so the barrier cannot be jumped
-        (SPEC §7). Returns ``(q, qd, n_substeps)``."""
-        n_sub = 0
-        for a, b in self.segments(t, t + h):
+        With ``barrier=(R, r)`` (control3), step-size control whenever a pair is within ``R``
+        (SPEC §7), per env (:meth:`_step_controlled`): a substep is accepted only if step
+        doubling agrees to ``tol`` and no pair gap ``‖q_i − q_j‖ − r`` shrinks by more than
+        half, so the barrier cannot be jumped. Returns ``(q, qd, n_substeps)``, the largest
+        number of substeps any env took."""
+        segs = self.segments(t, t + h)
+        if barrier is None:
+            for a, b in segs:
+                q, qd = self.rk4_law(law, a, q, qd, b - a, self.adjacency(0.5 * (a + b)))
+            return q, qd, len(segs)
+        if not 0 <= max_halvings <= 62:
+            raise ValueError(f"max_halvings must be in [0, 62], got {max_halvings}")
+        lead = np.shape(q)[:-2]
+        q = np.array(q, dtype=np.float64).reshape((-1,) + np.shape(q)[-2:])  # a copy: scattered
+        qd = np.array(qd, dtype=np.float64).reshape(q.shape)
+        n_sub = np.zeros(q.shape[0], dtype=np.int64)
+        for a, b in segs:
             A = self.adjacency(0.5 * (a + b))
-            tt, sub, halvings = a, b - a, 0
-            end_tol = 1e-12 * max(1.0, abs(b))
-            while tt < b - end_tol:
-                hh = min(sub, b - tt)
-                g0 = None if barrier is None else min_pair_distance(q) - barrier[1]
-                if g0 is None or np.all(g0 + barrier[1] >= barrier[0]):
-                    qn, qdn = self.rk4_law(law, tt, q, qd, hh, A)
-                    if g0 is not None:  # n = 1: no pair at all (g0 = inf), nothing to check
-                        dn = min_pair_distance(qn)
-                        ok = bool(np.all((dn - barrier[1] > 0.5 * g0) | (g0 == np.inf)))
-                    else:
-                        ok = True
-                else:
-                    q1, qd1 = self.rk4_law(law, tt, q, qd, hh, A)
-                    qm, qdm = self.rk4_law(law, tt, q, qd, 0.5 * hh, A)
-                    qn, qdn = self.rk4_law(law, tt + 0.5 * hh, qm, qdm, 0.5 * hh, A)
-                    err = np.max(np.abs(q1 - qn)) + hh * np.max(np.abs(qd1 - qdn))
-                    ok = bool(
-                        np.isfinite(err)
-                        and err <= tol
-                        and np.all(min_pair_distance(qn) - barrier[1] > 0.5 * g0)
-                    )
-                if not ok and halvings < max_halvings:
-                    sub *= 0.5
-                    halvings += 1
+            n_sub += self._step_controlled(law, a, b - a, q, qd, A, barrier, tol, max_halvings)
+        return (
+            q.reshape(lead + q.shape[1:]),
+            qd.reshape(lead + q.shape[1:]),
+            int(n_sub.max(initial=0)),
+        )
+
+    def _step_controlled(
+        self,
+        law: ctl.Law,
+        a: float,
+        L: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        A: np.ndarray,
+        barrier: tuple[float, float],
+        tol: float,
+        levels: int,
+    ) -> np.ndarray:
+        """Advance ``q``, ``qd (E, n, m)`` in place over ``[a, a + L]``, each env with its own
+        substep ``L / 2**level`` (SPEC §7; envs are independent: an env's path is the one it
+        takes alone). Step doubling (RK4, local error ``∝ h⁵``) gives each env's error
+        ``max|q₁ − q₂| + h·max|q̇₁ − q̇₂|``; after a try the level moves by the predicted factor
+        ``0.9 (tol/err)^{1/5}`` (grow ≤ 4×, on the coarser grid only; shrink ≤ 8×; a
+        rejection by the gap test alone halves). Envs with no pair within ``R`` take one RK4
+        step with the gap test only. At ``levels`` halvings a step is accepted as it is.
+
+        The gap test needs no pair search while ``4·max_i‖Δq_i‖ < g`` (then every pair's gap
+        shrinks by less than half: triangle inequality), with bounds on each env's smallest
+        gap ``g`` carried from its last exact value; where the bounds do not decide (the test
+        or "a pair within R"), the exact value decides, so the decisions are the exact test's.
+        Each round gathers the envs on one level (a loop over levels, not envs). Returns each
+        env's number of substeps."""
+        R, r = barrier
+        E = q.shape[0]
+        one = np.int64(1)
+        full = one << levels  # positions in units of L / 2**levels (exact dyadic times)
+        pos = np.zeros(E, dtype=np.int64)
+        lev = np.zeros(E, dtype=np.int64)
+        n_sub = np.zeros(E, dtype=np.int64)
+        lo = min_pair_distance(q) - r  # bounds on each env's smallest gap, exact here
+        hi = lo.copy()
+        sync = self._time_varying  # stage times matter: all envs share one step size
+        while True:
+            active = pos < full
+            if not active.any():
+                return n_sub
+            if sync:
+                lev[active] = lev[active].max()
+            for lv in np.unique(lev[active]).tolist():
+                idx = np.flatnonzero((pos < full) & (lev == lv))
+                if idx.size == 0:
                     continue
-                q, qd, tt = qn, qdn, tt + hh
-                n_sub += 1
-                if halvings:  # grow back after a successful small step
-                    sub *= 2.0
-                    halvings -= 1
-        return q, qd, n_sub
+                whole = idx.size == E
+                q0, qd0 = (q, qd) if whole else (q[idx], qd[idx])
+                lo0, hi0 = lo[idx], hi[idx]
+                _exact_where(lo0, hi0, (lo0 + r < R) & ~(hi0 + r < R), q0, r)
+                near = hi0 + r < R
+                hh = L * 2.0**-lv
+                tt = a + float(pos[idx[0]]) * (L / float(full))  # used by time-varying graphs
+                qn, qdn = self.rk4_law(law, tt, q0, qd0, hh, A)
+                err = np.zeros(idx.size)
+                if near.any():
+                    nall = bool(near.all())
+                    qa, qda = (q0, qd0) if nall else (q0[near], qd0[near])
+                    qm, qdm = self.rk4_law(law, tt, qa, qda, 0.5 * hh, A)
+                    q2, qd2 = self.rk4_law(law, tt + 0.5 * hh, qm, qdm, 0.5 * hh, A)
+                    q1, qd1 = (qn, qdn) if nall else (qn[near], qdn[near])
+                    err[near] = np.abs(q1 - q2).max(axis=(-1, -2)) + hh * np.abs(qd1 - qd2).max(
+                        axis=(-1, -2)
+                    )
+                    if nall:
+                        qn, qdn = q2, qd2
+                    else:
+                        qn[near], qdn[near] = q2, qd2
+                # the gap test: sure by the displacement bound, else exact
+                dq = 2.000001 * np.sqrt(np.einsum("...im,...im->...i", qn - q0, qn - q0).max(-1))
+                gap_ok = (lo0 == np.inf) | (2.0 * dq < 0.99 * lo0)  # NaN: not sure
+                nlo, nhi = lo0 - dq, hi0 + dq
+                chk = ~gap_ok
+                if chk.any():
+                    _exact_where(lo0, hi0, chk & (lo0 != hi0), q0, r)
+                    gn = min_pair_distance(qn[chk]) - r
+                    gap_ok[chk] = (gn > 0.5 * lo0[chk]) | (lo0[chk] == np.inf)
+                    nlo[chk] = nhi[chk] = gn
+                acc_ok = np.isfinite(err) & (err <= tol)
+                ok = (acc_ok & gap_ok) | (lv >= levels)
+                if sync:  # one shared step: accepted only if every env accepts it
+                    ok[:] = ok.all()
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    lf = np.log2(0.9 * (tol / err) ** 0.2)  # log2 of the predicted step factor
+                lf = np.where(np.isnan(lf), -np.inf, lf)
+                # accepted: advance, grow by 2**j (j <= 2) where the coarser grid allows it
+                pn = pos[idx] + (one << (levels - lv))
+                j = np.minimum(np.clip(np.floor(lf), 0, 2).astype(np.int64), lv)
+                for k in (2, 1):
+                    j = np.where((j >= k) & (pn % (one << (levels - lv + k)) != 0), k - 1, j)
+                # rejected: shrink by the predicted factor (gap test alone: halve)
+                s = np.where(acc_ok, 1, np.clip(np.ceil(-lf), 1, 3).astype(np.int64))
+                lev[idx] = np.where(ok, lv - j, np.minimum(lv + s, levels))
+                pos[idx] = np.where(ok, pn, pos[idx])
+                n_sub[idx] += ok
+                lo[idx] = np.where(ok, nlo, lo0)
+                hi[idx] = np.where(ok, nhi, hi0)
+                if whole and ok.all():
+                    q[...], qd[...] = qn, qdn
+                else:
+                    q[idx[ok]], qd[idx[ok]] = qn[ok], qdn[ok]
 
     def step_hold(
         self, tau: np.ndarray, q: np.ndarray, qd: np.ndarray, h: float, substeps: int = 1
@@ -176,6 +263,12 @@ class Core:
         for _ in range(substeps):
             q, qd = self.rk4_hold(q, qd, tau, hh)
         return q, qd
+
+
+def _exact_where(lo: np.ndarray, hi: np.ndarray, mask: np.ndarray, q: np.ndarray, r: float) -> None:
+    """Set ``lo``/``hi`` to the exact smallest gap ``min ‖q_i − q_j‖ − r`` where ``mask``."""
+    if mask.any():
+        lo[mask] = hi[mask] = min_pair_distance(q[mask]) - r
 
 
 # ------------------------------------------------------------------------------- simulate
