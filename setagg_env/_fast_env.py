@@ -37,6 +37,21 @@ def swept_param(a, b):
     return np.minimum(np.maximum(-b / np.maximum(a, 5e-324), 0.0), 1.0)
 
 
+def reward_terms(d0, own, nbr, effort, n_col, success, dt, eps5, w):
+    """The seven ``dt``-scaled reward terms (``r_x0 … r_success``) and their sum, before
+    ``global_mix`` (``w``: the :class:`~setagg_env.batch.RewardWeights` values x0, x0_log, own,
+    nbr, effort, collision, success; ``eps5 = ε/5``)."""
+    t0 = -w[0] * d0
+    t1 = -w[1] * np.log1p(d0 / eps5)
+    t2 = -w[2] * own
+    t3 = -w[3] * nbr
+    t4 = -w[4] * effort
+    t5 = -w[5] * n_col
+    t6 = w[6] * success
+    r = dt * (t0 + t1 + t2 + t3 + t4 + t5 + t6)
+    return dt * t0, dt * t1, dt * t2, dt * t3, dt * t4, dt * t5, dt * t6, r
+
+
 def polygon_rings(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(P0, E, L2s)`` of a closed CCW ring: edge starts ``(2, K)``, edge vectors ``(2, K)``
     (coordinate-major) and squared lengths ``(K,)`` (1 where an edge is degenerate)."""
@@ -163,10 +178,13 @@ if ENABLED:
                 for d in range(p):
                     o[c0 + d] = params[i, d]
 
+    _terms = numba.njit(**_opts)(reward_terms)
+
     @numba.njit(**_opts)
-    def pair_terms(q, A, r, nbr, min_pair, n_col, spread):
-        """Per agent: mean distance to its neighbours ``nbr``, nearest other agent
-        ``min_pair``, agents within ``r`` ``n_col`` (``r < 0``: none) and farthest ``spread``."""
+    def reward(q, qd, off, a, A, d0, r, eps, spread_too, dt, eps5, w, out, n_col, success):
+        """Per agent into ``out (12, E, n)``: the seven reward terms, the reward (before
+        ``global_mix``), ``d0``, distance to the own set, nearest other agent, speed; agents
+        within ``r`` into ``n_col`` (``r < 0``: none), ``at_target`` into ``success``."""
         E, n, m = q.shape
         for e in range(E):
             for i in range(n):
@@ -189,10 +207,52 @@ if ENABLED:
                         if dist < r:
                             cnt += 1
                     mx = max(mx, dist)
-                nbr[e, i] = s / deg if deg > 0 else 0.0
-                min_pair[e, i] = mn
+                o2 = 0.0
+                a2 = 0.0
+                v2 = 0.0
+                for d in range(m):
+                    o2 += off[e, i, d] * off[e, i, d]
+                    a2 += a[e, i, d] * a[e, i, d]
+                    v2 += qd[e, i, d] * qd[e, i, d]
+                own = np.sqrt(o2)
+                dz = d0[e, i]
+                ok = dz < eps and (mx < eps or not spread_too)
+                terms = _terms(dz, own, s / deg if deg > 0 else 0.0, a2, cnt, ok, dt, eps5, w)
+                for k in range(8):
+                    out[k, e, i] = terms[k]
+                out[8, e, i] = dz
+                out[9, e, i] = own
+                out[10, e, i] = mn
+                out[11, e, i] = np.sqrt(v2)
                 n_col[e, i] = cnt
-                spread[e, i] = mx
+                success[e, i] = ok
+
+    @numba.njit(**_opts)
+    def clip_action(a, tau_max, a_out, tau, clipped):
+        """``a_out = clip(a, -1, 1)``, ``tau = tau_max·a_out``, ``clipped = any(|a| > 1)`` per
+        agent (finite ``a``)."""
+        E, n, m = a.shape
+        for e in range(E):
+            for i in range(n):
+                c = False
+                for d in range(m):
+                    x = a[e, i, d]
+                    c = c or abs(x) > 1.0
+                    y = min(max(x, -1.0), 1.0)
+                    a_out[e, i, d] = y
+                    tau[e, i, d] = tau_max * y
+                clipped[e, i] = c
+
+    @numba.njit(**_opts)
+    def out_of_bounds(q, qd, bound, bad):
+        """``bad[e]``: some coordinate of env e is NaN, infinite or beyond ``bound``."""
+        E, n, m = q.shape
+        for e in range(E):
+            b = False
+            for i in range(n):
+                for d in range(m):
+                    b = b or not (abs(q[e, i, d]) <= bound and abs(qd[e, i, d]) <= bound)
+            bad[e] = b
 
     @numba.njit(**_opts)
     def swept_min(q0, q1, out):

@@ -520,9 +520,15 @@ class BatchCore:
         """Apply normalized actions ``(E, n, m)`` in ``[-1, 1]`` (τ = τ_max·a) for one control
         period. Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``."""
         a = _check_action(action, self.q.shape)
-        clipped = np.any(np.abs(a) > 1.0, axis=-1)
-        a = np.clip(a, -1.0, 1.0)
-        tau = self.tau_max * a
+        fast = self._fast_env
+        if fast:
+            raw, a, tau = a, np.empty_like(a), np.empty_like(a)
+            clipped = np.empty(a.shape[:-1], dtype=bool)
+            fe.clip_action(raw, float(self.tau_max), a, tau, clipped)
+        else:
+            clipped = np.any(np.abs(a) > 1.0, axis=-1)
+            a = np.clip(a, -1.0, 1.0)
+            tau = self.tau_max * a
         A = self.adjacency()
         q, qd = self.q, self.qd
         h = self.dt / self.substeps
@@ -531,7 +537,7 @@ class BatchCore:
             for _ in range(self.substeps):
                 q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
                 if self.r is not None:
-                    if self._fast_env:
+                    if fast:
                         fe.swept_min(q, q_new, min_d)  # fmin into min_d, compiled
                     else:
                         d = segment_min_pair_distance(q, q_new, per_agent=True)
@@ -539,8 +545,12 @@ class BatchCore:
                 q, qd = q_new, qd_new
         # non-finite or beyond state_bound (|x| <= bound is False for NaN and inf)
         sb = self.state_bound
-        bad = ~((np.abs(q) <= sb).all((-1, -2)) & (np.abs(qd) <= sb).all((-1, -2)))
-        if np.any(bad):  # keep the last finite state: never a NaN observation
+        if fast:
+            bad = np.empty(q.shape[0], dtype=bool)
+            fe.out_of_bounds(q, qd, float(sb), bad)
+        else:
+            bad = ~((np.abs(q) <= sb).all((-1, -2)) & (np.abs(qd) <= sb).all((-1, -2)))
+        if bad.any():  # keep the last finite state: never a NaN observation
             q = np.where(bad[:, None, None], self.q, q)
             qd = np.where(bad[:, None, None], self.qd, qd)
         self.q, self.qd = q, qd
@@ -552,10 +562,10 @@ class BatchCore:
         reward, info = self.reward(a, A, min_d, off=off)
         info["clipped"] = clipped
         info["diverged"] = bad
-        collided_env = info["collided"].any(-1)
-        terminated = bad | (
-            collided_env if self.config.terminate_on_collision else np.zeros_like(bad)
-        )
+        if self.config.terminate_on_collision:
+            terminated = bad | info["collided"].any(-1)
+        else:
+            terminated = bad.copy()  # not the info array
         truncated = (self.steps >= self.max_cycles) & ~terminated
         return obs, reward, terminated, truncated, info
 
@@ -589,14 +599,22 @@ class BatchCore:
         q = self.q
         off = self.offset(q) if off is None else off
         d0 = self.dist_to_x0(q)
-        own = np.sqrt(np.einsum("...m,...m->...", off, off))
+        wv = np.array([w.x0, w.x0_log, w.own, w.nbr, w.effort, w.collision, w.success])
+        eps5 = 0.2 * self.eps
         if self._fast_env:
             shape = q.shape[:-1]
-            nbr, min_pair_i, spread = np.empty(shape), np.empty(shape), np.empty(shape)
+            buf = np.empty((12,) + shape)
             n_col = np.empty(shape, dtype=np.int64)
-            r = -1.0 if self.r is None else float(self.r)  # r < 0: no pair counts
-            fe.pair_terms(q, A, r, nbr, min_pair_i, n_col, spread)
+            success = np.empty(shape, dtype=bool)
+            r_ = -1.0 if self.r is None else float(self.r)  # r < 0: no pair counts
+            fe.reward(
+                q, self.qd, off, a, A, d0, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
+                buf, n_col, success,
+            )  # fmt: skip
+            terms, r = tuple(buf[:7]), buf[7]
+            own, min_pair_i, speed = buf[9], buf[10], buf[11]
         else:
+            own = np.sqrt(np.einsum("...m,...m->...", off, off))
             rel = ctl.pair_offsets(q)
             dist = np.sqrt(np.einsum("eijm,eijm->eij", rel, rel))
             mask = A > 0
@@ -604,8 +622,11 @@ class BatchCore:
             nbr = np.where(deg > 0, (dist * mask).sum(-1) / np.maximum(deg, 1), 0.0)
             dist_off = np.where(self._eye, np.inf, dist)
             min_pair_i = dist_off.min(-1)
-            spread = dist.max(-1)
             n_col = (dist_off < self.r).sum(-1) if self.r is not None else np.zeros_like(deg)
+            effort = np.einsum("...m,...m->...", a, a)
+            success = self.at_target(d0, dist.max(-1))
+            *terms, r = fe.reward_terms(d0, own, nbr, effort, n_col, success, self.dt, eps5, wv)
+            speed = mt.speeds(self.qd)
         if self.r is not None:
             collided = n_col > 0
             swept = np.asarray(min_d_env)
@@ -615,34 +636,21 @@ class BatchCore:
                 collided |= swept < self.r
         else:
             collided = np.zeros(n_col.shape, dtype=bool)
-        effort = np.einsum("...m,...m->...", a, a)
-        success = self.at_target(d0, spread)
-        terms = {
-            "r_x0": -w.x0 * d0,
-            "r_x0_log": -w.x0_log * np.log1p(d0 / (0.2 * self.eps)),
-            "r_own": -w.own * own,
-            "r_nbr": -w.nbr * nbr,
-            "r_effort": -w.effort * effort,
-            "r_collision": -w.collision * n_col,
-            "r_success": w.success * success,
-        }
-        r = self.dt * sum(terms.values())
         if w.global_mix > 0:
             r = (1 - w.global_mix) * r + w.global_mix * r.mean(-1, keepdims=True)
-        info = {
-            **{k: self.dt * v for k, v in terms.items()},
-            "dist_to_x0": d0,
-            "dist_to_own_set": own,
-            "min_pair_dist": min_pair_i,
-            "swept_min_pair_dist": (
-                np.broadcast_to(np.asarray(min_d_env, dtype=np.float64), min_pair_i.shape)
-                if np.ndim(min_d_env) == 2 and self.r is not None
-                else min_pair_i
-            ),
-            "collided": collided,
-            "at_target": success,
-            "speed": mt.speeds(self.qd),
-        }
+        names = ("r_x0", "r_x0_log", "r_own", "r_nbr", "r_effort", "r_collision", "r_success")
+        info = dict(zip(names, terms))
+        info["dist_to_x0"] = d0
+        info["dist_to_own_set"] = own
+        info["min_pair_dist"] = min_pair_i
+        info["swept_min_pair_dist"] = (
+            np.broadcast_to(np.asarray(min_d_env, dtype=np.float64), min_pair_i.shape)
+            if np.ndim(min_d_env) == 2 and self.r is not None
+            else min_pair_i
+        )
+        info["collided"] = collided
+        info["at_target"] = success
+        info["speed"] = speed
         return r, info
 
     # -- state for centralized critics

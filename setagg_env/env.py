@@ -89,7 +89,21 @@ class SetAggregationEnv(ParallelEnv):
             )
         m = self.batch.m
         arr = np.zeros((1, self.batch.n, m))
-        for a, i in self._items():  # boundary only: dict -> array
+        live = self.agents
+        if len(actions) == len(live):  # fast path: every action a numeric (m,) array, finite
+            try:
+                x = np.array([actions[a] for a in live])
+            except (KeyError, TypeError, ValueError):
+                x = None
+            if (
+                x is not None
+                and x.dtype.kind in "biuf"
+                and x.shape == (len(live), m)
+                and np.isfinite(x).all()
+            ):
+                arr[0, [self._index[a] for a in live]] = x
+                return arr
+        for a, i in self._items():  # boundary only: dict -> array; names the bad agent
             if a not in actions:
                 raise ValueError(f"missing action for agent {a!r}")
             try:
@@ -119,18 +133,22 @@ class SetAggregationEnv(ParallelEnv):
         t = bool(term[0])
         tr = bool(trunc[0])
         out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
-        # one tolist() per key: Python bool/int/float per agent (or one per env)
-        cols = {k: np.asarray(v[0]).tolist() for k, v in info.items()}
+        # one tolist() per key: Python bool/int/float per agent (or one per env), then rows
+        n = self.batch.n
+        keys = list(info) + ["t"]
+        cols = [np.asarray(v[0]).tolist() for v in info.values()]
+        cols = [c if isinstance(c, list) else [c] * n for c in cols]
+        cols.append([float(self.batch.t[0])] * n)
+        rows = list(zip(*cols))
         rews = rew[0].tolist()
-        t_now = float(self.batch.t[0])
+        obs_rows = list(obs)  # views; copied per agent below
         for a in live:
             i = self._index[a]
-            out_obs[a] = obs[i].copy()
+            out_obs[a] = obs_rows[i].copy()
             out_rew[a] = rews[i]
             out_term[a] = t
             out_trunc[a] = tr
-            out_info[a] = {k: (c[i] if isinstance(c, list) else c) for k, c in cols.items()}
-            out_info[a]["t"] = t_now
+            out_info[a] = dict(zip(keys, rows[i]))
         if t or tr:
             self.agents = []
         if self.render_mode == "human":
