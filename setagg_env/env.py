@@ -136,15 +136,15 @@ class SetAggregationEnv(ParallelEnv):
         # one tolist() per key: Python bool/int/float per agent (or one per env), then rows
         n = self.batch.n
         keys = list(info) + ["t"]
-        cols = [np.asarray(v[0]).tolist() for v in info.values()]
+        cols = [v[0].tolist() for v in info.values()]
         cols = [c if isinstance(c, list) else [c] * n for c in cols]
         cols.append([float(self.batch.t[0])] * n)
         rows = list(zip(*cols))
         rews = rew[0].tolist()
-        obs_rows = list(obs)  # views; copied per agent below
+        obs_rows = list(obs)  # rows of the step's fresh array: no copy needed
         for a in live:
             i = self._index[a]
-            out_obs[a] = obs_rows[i].copy()
+            out_obs[a] = obs_rows[i]
             out_rew[a] = rews[i]
             out_term[a] = t
             out_trunc[a] = tr
