@@ -19,15 +19,32 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import linprog
-from scipy.spatial import ConvexHull
 
 from setagg_env._validate import as_array, positive, positive_int
 
-try:  # optional, only for Intersection.outline
-    import shapely.geometry as _shapely_geometry
-except ImportError:  # pragma: no cover - exercised through the fallback test
-    _shapely_geometry = None
+
+def linprog(*args: Any, **kwargs: Any) -> Any:
+    """``scipy.optimize.linprog``, imported on first use (it costs ~10 MB of memory at import)."""
+    from scipy.optimize import linprog as _linprog
+
+    return _linprog(*args, **kwargs)
+
+
+def ConvexHull(points: Any) -> Any:  # noqa: N802 - scipy's name
+    """``scipy.spatial.ConvexHull``, imported on first use."""
+    from scipy.spatial import ConvexHull as _hull
+
+    return _hull(points)
+
+
+def _shapely() -> Any:
+    """``shapely.geometry`` if installed (optional, for Intersection.outline), on first use."""
+    try:
+        import shapely.geometry as geometry
+    except ImportError:  # pragma: no cover - exercised through the fallback test
+        return None
+    return geometry
+
 
 __all__ = [
     "Set",
@@ -1408,11 +1425,12 @@ def _intersect_outlines_fallback(rings: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def _intersect_outlines(rings: Sequence[np.ndarray]) -> np.ndarray:
-    if _shapely_geometry is None:
+    geometry = _shapely()
+    if geometry is None:
         return _intersect_outlines_fallback(rings)
-    g = _shapely_geometry.Polygon(rings[0])
+    g = geometry.Polygon(rings[0])
     for r in rings[1:]:
-        g = g.intersection(_shapely_geometry.Polygon(r))
+        g = g.intersection(geometry.Polygon(r))
     if g.is_empty or g.geom_type != "Polygon":
         return _intersect_outlines_fallback(rings)
     return np.asarray(g.exterior.coords, dtype=np.float64)
