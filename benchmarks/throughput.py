@@ -215,15 +215,23 @@ def bench_vmas(E: int, seconds: float) -> dict[str, Any]:
 
 
 def bench_ppo_split(E: int, n_steps: int, iterations: int) -> dict[str, Any]:
-    """A short SB3 PPO run on the vec env (the shipped config's PPO settings, fewer n_steps):
+    """A short SB3 PPO run on the vec env with the shipped training config
+    (``training/configs/default.yaml``: its env options and PPO settings, ``n_steps`` shortened):
     seconds in ``env.step`` (step_async + step_wait, resets included) vs the rollout's policy
-    forward passes and the update (``train``)."""
+    forward passes and the update (``train``). The env is stepped once before the clock, as every
+    other row is warmed up (numba loads its cached kernels on the first call)."""
+    import numpy as np
     import torch
-    from stable_baselines3 import PPO
 
     from setagg_env.vec_env import SetAggVecEnv
+    from training.config import load_config
+    from training.train import build_model
 
-    venv = SetAggVecEnv(num_envs=E, scenario="fixed")
+    cfg = load_config()
+    cfg["ppo"]["n_steps"] = n_steps
+    venv = SetAggVecEnv(num_envs=E, **cfg["env"])
+    venv.reset()
+    venv.step(np.zeros((venv.num_envs,) + venv.action_space.shape, dtype=np.float32))
     clock = {"env": 0.0, "train": 0.0}
     orig_wait, orig_reset = venv.step_wait, venv.reset
 
@@ -242,18 +250,7 @@ def bench_ppo_split(E: int, n_steps: int, iterations: int) -> dict[str, Any]:
             clock["env"] += time.perf_counter() - t0
 
     venv.step_wait, venv.reset = step_wait, reset
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=n_steps,
-        batch_size=4096,
-        n_epochs=5,
-        learning_rate=3e-4,
-        policy_kwargs={"net_arch": [128, 128]},
-        device="cpu",
-        seed=0,
-        verbose=0,
-    )
+    model = build_model(cfg, venv, seed=0, tb=None)
     orig_train = model.train
 
     def train():
@@ -294,7 +291,7 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
     elif name == "vmas":
         rec = bench_vmas(spec["num_envs"], seconds)
     elif name == "ppo_split":
-        rec = bench_ppo_split(spec["num_envs"], spec.get("n_steps", 64), spec.get("iterations", 2))
+        rec = bench_ppo_split(spec["num_envs"], spec.get("n_steps", 64), spec.get("iterations", 3))
     else:
         raise ValueError(f"unknown benchmark {name!r}")
     rec = {"name": name, "threads": spec["threads"], **rec, "peak_rss_mb": peak_rss_mb()}

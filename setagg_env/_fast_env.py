@@ -14,6 +14,7 @@ import numpy as np
 from . import _fast
 
 ENABLED = _fast.ENABLED
+PARALLEL_MIN_AGENTS = _fast.PARALLEL_MIN_AGENTS
 SORT_INSERTION_MAX_N = 64  # sensed slots: insertion sort up to this many agents, merge sort above
 
 
@@ -255,36 +256,68 @@ if ENABLED:
             bad[e] = b
 
     @numba.njit(**_opts)
+    def _swept_env(q0, q1, out):
+        """:func:`swept_min` of one env: ``q0``/``q1 (n, m)``, ``out (n,)``."""
+        n, m = q0.shape
+        for i in range(n):
+            best = np.inf
+            nan = False
+            for j in range(n):
+                if j == i:
+                    continue
+                a = 0.0
+                b = 0.0
+                for d in range(m):
+                    d0 = q0[i, d] - q0[j, d]
+                    dd = (q1[i, d] - q1[j, d]) - d0
+                    a += dd * dd
+                    b += d0 * dd
+                s = _swept(a, b)
+                c2 = 0.0
+                for d in range(m):
+                    d0 = q0[i, d] - q0[j, d]
+                    dd = (q1[i, d] - q1[j, d]) - d0
+                    c = d0 + s * dd
+                    c2 += c * c
+                if c2 != c2:
+                    nan = True
+                elif c2 < best:
+                    best = c2
+            if not nan:  # numpy: fmin(out, nan) keeps out
+                v = np.sqrt(best)
+                if v < out[i]:
+                    out[i] = v
+
+    @numba.njit(**_opts)
     def swept_min(q0, q1, out):
         """``out (E, n) = fmin(out, smallest distance to another agent over the substep)`` with
         positions moving linearly from ``q0`` to ``q1`` (NaN where a pair is NaN: ignored)."""
-        E, n, m = q0.shape
-        for e in range(E):
-            for i in range(n):
-                best = np.inf
-                nan = False
-                for j in range(n):
-                    if j == i:
-                        continue
-                    a = 0.0
-                    b = 0.0
-                    for d in range(m):
-                        d0 = q0[e, i, d] - q0[e, j, d]
-                        dd = (q1[e, i, d] - q1[e, j, d]) - d0
-                        a += dd * dd
-                        b += d0 * dd
-                    s = _swept(a, b)
-                    c2 = 0.0
-                    for d in range(m):
-                        d0 = q0[e, i, d] - q0[e, j, d]
-                        dd = (q1[e, i, d] - q1[e, j, d]) - d0
-                        c = d0 + s * dd
-                        c2 += c * c
-                    if c2 != c2:
-                        nan = True
-                    elif c2 < best:
-                        best = c2
-                if not nan:  # numpy: fmin(out, nan) keeps out
-                    v = np.sqrt(best)
-                    if v < out[e, i]:
-                        out[e, i] = v
+        for e in range(q0.shape[0]):
+            _swept_env(q0[e], q1[e], out[e])
+
+    def _hold_steps_py(q, qd, tau, h, substeps, theta, ccd, q_out, qd_out, min_d):
+        E, n, _ = q.shape
+        for e in numba.prange(E):
+            x = q[e].copy()
+            v = qd[e].copy()
+            xn = np.empty_like(x)
+            for _ in range(substeps):
+                for i in range(n):
+                    a, b, c, d = _fast._hold_agent(
+                        x[i, 0], x[i, 1], v[i, 0], v[i, 1], tau[e, i, 0], tau[e, i, 1], theta[i], h
+                    )
+                    xn[i, 0] = a
+                    xn[i, 1] = b
+                    v[i, 0] = c
+                    v[i, 1] = d
+                if ccd:
+                    _swept_env(x, xn, min_d[e])
+                x, xn = xn, x
+            q_out[e] = x
+            qd_out[e] = v
+
+    # BatchCore.step's substep loop in one call: ``substeps`` RK4 steps of each arm under its held
+    # torque (the same `_fast._hold_agent` as Core.rk4_hold, so bitwise its result) and, with
+    # ``ccd``, the swept pair distances of every substep (swept_min) folded into ``min_d``
+    hold_steps_parallel = numba.njit(parallel=True, **_opts)(_hold_steps_py)
+    hold_steps_serial = numba.njit(**_opts)(_fast._serial_copy(_hold_steps_py))

@@ -533,16 +533,26 @@ class BatchCore:
         q, qd = self.q, self.qd
         h = self.dt / self.substeps
         min_d = np.full((self.num_envs, self.n), np.inf)  # per agent, over the control period
+        fp = self.core._fast  # the arm's compiled plan (None: other models or sets)
         with np.errstate(over="ignore", invalid="ignore"):  # divergence is flagged below
-            for _ in range(self.substeps):
-                q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
-                if self.r is not None:
-                    if fast:
-                        fe.swept_min(q, q_new, min_d)  # fmin into min_d, compiled
-                    else:
-                        d = segment_min_pair_distance(q, q_new, per_agent=True)
-                        min_d = np.fmin(min_d, d)
+            if fast and fp is not None:  # every substep (and its CCD) in one compiled call
+                q_new, qd_new = np.empty_like(q), np.empty_like(qd)
+                big = q.shape[0] * self.n >= fe.PARALLEL_MIN_AGENTS
+                (fe.hold_steps_parallel if big else fe.hold_steps_serial)(
+                    np.ascontiguousarray(q), np.ascontiguousarray(qd), tau, h, self.substeps,
+                    fp.theta, self.r is not None, q_new, qd_new, min_d,
+                )  # fmt: skip
                 q, qd = q_new, qd_new
+            else:
+                for _ in range(self.substeps):
+                    q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
+                    if self.r is not None:
+                        if fast:
+                            fe.swept_min(q, q_new, min_d)  # fmin into min_d, compiled
+                        else:
+                            d = segment_min_pair_distance(q, q_new, per_agent=True)
+                            min_d = np.fmin(min_d, d)
+                    q, qd = q_new, qd_new
         # non-finite or beyond state_bound (|x| <= bound is False for NaN and inf)
         sb = self.state_bound
         if fast:
