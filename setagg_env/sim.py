@@ -129,31 +129,86 @@ class Core:
         """Advance by ``h`` with continuous feedback, splitting at switches.
 
         With ``barrier=(R, r)`` (control3), step-size control whenever a pair is within ``R``
-        (SPEC §7), per env (:meth:`_step_controlled`): a substep is accepted only if step
-        doubling agrees to ``tol`` and no pair gap ``‖q_i − q_j‖ − r`` shrinks by more than
-        half, so the barrier cannot be jumped. Returns ``(q, qd, n_substeps)``, the largest
-        number of substeps any env took."""
+        (SPEC §7), per env (:meth:`_advance_batch`): a substep is accepted only if step
+        doubling agrees to ``tol``, no pair gap ``‖q_i − q_j‖ − r`` shrinks by more than half
+        and no pair can have passed through another (:meth:`_try`), so the barrier cannot be
+        jumped. Returns ``(q, qd, n_substeps)``, the largest number of substeps any env took."""
         segs = self.segments(t, t + h)
         if barrier is None:
             for a, b in segs:
                 q, qd = self.rk4_law(law, a, q, qd, b - a, self.adjacency(0.5 * (a + b)))
             return q, qd, len(segs)
-        if not 0 <= max_halvings <= 62:
-            raise ValueError(f"max_halvings must be in [0, 62], got {max_halvings}")
-        lead = np.shape(q)[:-2]
-        q = np.array(q, dtype=np.float64).reshape((-1,) + np.shape(q)[-2:])  # a copy: scattered
-        qd = np.array(qd, dtype=np.float64).reshape(q.shape)
+        if not 0 <= max_halvings <= 60:
+            raise ValueError(f"max_halvings must be in [0, 60], got {max_halvings}")
+        shape = np.shape(q)
+        q = np.asarray(q, dtype=np.float64).reshape((-1,) + shape[-2:])
+        qd = np.asarray(qd, dtype=np.float64).reshape(q.shape)
         n_sub = np.zeros(q.shape[0], dtype=np.int64)
         for a, b in segs:
             A = self.adjacency(0.5 * (a + b))
-            n_sub += self._step_controlled(law, a, b - a, q, qd, A, barrier, tol, max_halvings)
-        return (
-            q.reshape(lead + q.shape[1:]),
-            qd.reshape(lead + q.shape[1:]),
-            int(n_sub.max(initial=0)),
-        )
+            drive = self._advance_one if q.shape[0] == 1 else self._advance_batch
+            q, qd, ns = drive(law, a, b - a, q, qd, A, barrier, tol, max_halvings)
+            n_sub += ns
+        return q.reshape(shape), qd.reshape(shape), int(n_sub.max(initial=0))
 
-    def _step_controlled(
+    def _try(
+        self,
+        law: ctl.Law,
+        tt: float,
+        q0: np.ndarray,
+        qd0: np.ndarray,
+        hh: float,
+        A: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        barrier: tuple[float, float],
+    ):
+        """One try of a substep ``hh`` for a group of envs (SPEC §7). Envs with a pair within
+        ``R`` take step doubling (the two half steps are the result) and get the error
+        ``max|q₁ − q₂| + h·max|q̇₁ − q̇₂|``; the others one RK4 step and error 0.
+
+        The gap test, on the smallest gap ``g = min‖q_i − q_j‖ − r`` before (``g₀``) and after
+        (``gₙ``): ``gₙ > g₀/2`` (no pair's gap shrinks by half) and ``2·max_i‖Δq_i‖ < g₀ + gₙ``
+        (no pair passed through another within the substep: a relative path that enters the
+        ``r``-ball is at least ``g₀ + gₙ`` long). It needs no pair search while
+        ``4·max_i‖Δq_i‖ < g₀`` (which implies both, triangle inequality); ``lo``/``hi`` bound
+        each env's ``g`` and are made exact in place where they do not decide, so every
+        decision is the exact test's. Returns ``(q, qd, err, gap_ok, lo_new, hi_new)``."""
+        R, r = barrier
+        near = hi + r < R
+        amb = (lo + r < R) != near  # lo <= hi: the bounds disagree on "a pair within R"
+        if amb.any():
+            _exact_where(lo, hi, amb, q0, r)
+            near = hi + r < R
+        qn, qdn = self.rk4_law(law, tt, q0, qd0, hh, A)
+        if near.all():
+            qm, qdm = self.rk4_law(law, tt, q0, qd0, 0.5 * hh, A)
+            q2, qd2 = self.rk4_law(law, tt + 0.5 * hh, qm, qdm, 0.5 * hh, A)
+            err = np.abs(qn - q2).max(axis=(-1, -2)) + hh * np.abs(qdn - qd2).max(axis=(-1, -2))
+            qn, qdn = q2, qd2
+        else:
+            err = np.zeros(q0.shape[0])
+            if near.any():
+                qm, qdm = self.rk4_law(law, tt, q0[near], qd0[near], 0.5 * hh, A)
+                q2, qd2 = self.rk4_law(law, tt + 0.5 * hh, qm, qdm, 0.5 * hh, A)
+                err[near] = np.abs(qn[near] - q2).max(axis=(-1, -2)) + hh * np.abs(
+                    qdn[near] - qd2
+                ).max(axis=(-1, -2))
+                qn[near], qdn[near] = q2, qd2
+        dq = qn - q0
+        dq = 2.000001 * np.sqrt(np.einsum("...im,...im->...i", dq, dq).max(-1))  # >= 2 max‖Δq_i‖
+        gap_ok = 2.0 * dq < 0.99 * lo  # sure (NaN: not sure)
+        lo_new, hi_new = lo - dq, hi + dq
+        chk = ~gap_ok
+        if chk.any():
+            _exact_where(lo, hi, chk & (lo != hi), q0, r)
+            gn = min_pair_distance(qn[chk]) - r
+            g0 = lo[chk]  # exact; n = 1: no pair at all (inf)
+            gap_ok[chk] = ((gn > 0.5 * g0) & (dq[chk] < g0 + gn)) | (g0 == np.inf)
+            lo_new[chk] = hi_new[chk] = gn
+        return qn, qdn, err, gap_ok, lo_new, hi_new
+
+    def _advance_one(
         self,
         law: ctl.Law,
         a: float,
@@ -164,95 +219,108 @@ class Core:
         barrier: tuple[float, float],
         tol: float,
         levels: int,
-    ) -> np.ndarray:
-        """Advance ``q``, ``qd (E, n, m)`` in place over ``[a, a + L]``, each env with its own
-        substep ``L / 2**level`` (SPEC §7; envs are independent: an env's path is the one it
-        takes alone). Step doubling (RK4, local error ``∝ h⁵``) gives each env's error
-        ``max|q₁ − q₂| + h·max|q̇₁ − q̇₂|``; after a try the level moves by the predicted factor
-        ``0.9 (tol/err)^{1/5}`` (grow ≤ 4×, on the coarser grid only; shrink ≤ 8×; a
-        rejection by the gap test alone halves). Envs with no pair within ``R`` take one RK4
-        step with the gap test only. At ``levels`` halvings a step is accepted as it is.
+    ):
+        """:meth:`_advance_batch` for one env ``q (1, n, m)``, its bookkeeping in scalars."""
+        lo = min_pair_distance(q) - barrier[1]
+        hi = lo.copy()
+        full, pos, lev, n_sub = 1 << levels, 0, 0, 0
+        while pos < full:
+            hh = L * 2.0**-lev
+            qn, qdn, err, gap_ok, lo_n, hi_n = self._try(
+                law, a + pos * (L / full), q, qd, hh, A, lo, hi, barrier
+            )
+            d = int(_level_delta(err, tol)[0])
+            acc_ok = bool(err[0] <= tol)
+            if (acc_ok and bool(gap_ok[0])) or lev >= levels:
+                unit = 1 << (levels - lev)
+                pos += unit
+                j, low = max(0, min(-d, lev)), pos & -pos
+                while j and low < unit << j:  # grow on the coarser grid only
+                    j -= 1
+                lev -= j
+                n_sub += 1
+                q, qd, lo, hi = qn, qdn, lo_n, hi_n
+            else:
+                lev = min(lev + (1 if acc_ok else d), levels)
+        return q, qd, n_sub
 
-        The gap test needs no pair search while ``4·max_i‖Δq_i‖ < g`` (then every pair's gap
-        shrinks by less than half: triangle inequality), with bounds on each env's smallest
-        gap ``g`` carried from its last exact value; where the bounds do not decide (the test
-        or "a pair within R"), the exact value decides, so the decisions are the exact test's.
-        Each round gathers the envs on one level (a loop over levels, not envs). Returns each
-        env's number of substeps."""
-        R, r = barrier
+    def _advance_batch(
+        self,
+        law: ctl.Law,
+        a: float,
+        L: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        A: np.ndarray,
+        barrier: tuple[float, float],
+        tol: float,
+        levels: int,
+    ):
+        """Advance ``q``, ``qd (E, n, m)`` over ``[a, a + L]`` with step-size control, each env
+        with its own substep ``L / 2**level`` (SPEC §7; envs are independent: an env's path
+        is the one it takes alone). A try (:meth:`_try`) is accepted if its error is at most
+        ``tol`` and the gap test passes (or at ``levels`` halvings); then the level moves by
+        the predicted factor ``0.9 (tol/err)^{1/5}`` (:func:`_level_delta`: grow ≤ 4×, on the
+        coarser grid only), else it shrinks by it (≤ 8×; the gap test alone halves). Each
+        round gathers the envs on one level: a loop over levels, not envs. With a graph whose
+        weights vary in time the envs share one step size (the stage times). Returns
+        ``(q, qd, substeps per env)``."""
         E = q.shape[0]
-        one = np.int64(1)
-        full = one << levels  # positions in units of L / 2**levels (exact dyadic times)
+        q, qd = q.copy(), qd.copy()
+        full = 1 << levels  # positions in units of L / 2**levels (exact dyadic times)
         pos = np.zeros(E, dtype=np.int64)
         lev = np.zeros(E, dtype=np.int64)
         n_sub = np.zeros(E, dtype=np.int64)
-        lo = min_pair_distance(q) - r  # bounds on each env's smallest gap, exact here
+        lo = min_pair_distance(q) - barrier[1]  # bounds on each env's smallest gap, exact here
         hi = lo.copy()
-        sync = self._time_varying  # stage times matter: all envs share one step size
+        sync = self._time_varying
         while True:
             active = pos < full
             if not active.any():
-                return n_sub
+                return q, qd, n_sub
             if sync:
                 lev[active] = lev[active].max()
             for lv in np.unique(lev[active]).tolist():
-                idx = np.flatnonzero((pos < full) & (lev == lv))
-                if idx.size == 0:
-                    continue
-                whole = idx.size == E
-                q0, qd0 = (q, qd) if whole else (q[idx], qd[idx])
-                lo0, hi0 = lo[idx], hi[idx]
-                _exact_where(lo0, hi0, (lo0 + r < R) & ~(hi0 + r < R), q0, r)
-                near = hi0 + r < R
-                hh = L * 2.0**-lv
-                tt = a + float(pos[idx[0]]) * (L / float(full))  # used by time-varying graphs
-                qn, qdn = self.rk4_law(law, tt, q0, qd0, hh, A)
-                err = np.zeros(idx.size)
-                if near.any():
-                    nall = bool(near.all())
-                    qa, qda = (q0, qd0) if nall else (q0[near], qd0[near])
-                    qm, qdm = self.rk4_law(law, tt, qa, qda, 0.5 * hh, A)
-                    q2, qd2 = self.rk4_law(law, tt + 0.5 * hh, qm, qdm, 0.5 * hh, A)
-                    q1, qd1 = (qn, qdn) if nall else (qn[near], qdn[near])
-                    err[near] = np.abs(q1 - q2).max(axis=(-1, -2)) + hh * np.abs(qd1 - qd2).max(
-                        axis=(-1, -2)
-                    )
-                    if nall:
-                        qn, qdn = q2, qd2
-                    else:
-                        qn[near], qdn[near] = q2, qd2
-                # the gap test: sure by the displacement bound, else exact
-                dq = 2.000001 * np.sqrt(np.einsum("...im,...im->...i", qn - q0, qn - q0).max(-1))
-                gap_ok = (lo0 == np.inf) | (2.0 * dq < 0.99 * lo0)  # NaN: not sure
-                nlo, nhi = lo0 - dq, hi0 + dq
-                chk = ~gap_ok
-                if chk.any():
-                    _exact_where(lo0, hi0, chk & (lo0 != hi0), q0, r)
-                    gn = min_pair_distance(qn[chk]) - r
-                    gap_ok[chk] = (gn > 0.5 * lo0[chk]) | (lo0[chk] == np.inf)
-                    nlo[chk] = nhi[chk] = gn
-                acc_ok = np.isfinite(err) & (err <= tol)
-                ok = (acc_ok & gap_ok) | (lv >= levels)
+                sel = (pos < full) & (lev == lv)
+                whole = bool(sel.all())
+                if whole:
+                    q0, qd0, lo0, hi0, p0 = q, qd, lo, hi, pos
+                else:
+                    idx = np.flatnonzero(sel)
+                    if idx.size == 0:
+                        continue
+                    q0, qd0, lo0, hi0, p0 = q[idx], qd[idx], lo[idx], hi[idx], pos[idx]
+                tt = a + float(p0[0]) * (L / full)  # used by time-varying graphs
+                qn, qdn, err, gap_ok, lo_n, hi_n = self._try(
+                    law, tt, q0, qd0, L * 2.0**-lv, A, lo0, hi0, barrier
+                )
+                d = _level_delta(err, tol)
+                acc_ok = err <= tol
+                ok = acc_ok & gap_ok
+                if lv >= levels:
+                    ok[:] = True
                 if sync:  # one shared step: accepted only if every env accepts it
                     ok[:] = ok.all()
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    lf = np.log2(0.9 * (tol / err) ** 0.2)  # log2 of the predicted step factor
-                lf = np.where(np.isnan(lf), -np.inf, lf)
-                # accepted: advance, grow by 2**j (j <= 2) where the coarser grid allows it
-                pn = pos[idx] + (one << (levels - lv))
-                j = np.minimum(np.clip(np.floor(lf), 0, 2).astype(np.int64), lv)
-                for k in (2, 1):
-                    j = np.where((j >= k) & (pn % (one << (levels - lv + k)) != 0), k - 1, j)
-                # rejected: shrink by the predicted factor (gap test alone: halve)
-                s = np.where(acc_ok, 1, np.clip(np.ceil(-lf), 1, 3).astype(np.int64))
-                lev[idx] = np.where(ok, lv - j, np.minimum(lv + s, levels))
-                pos[idx] = np.where(ok, pn, pos[idx])
-                n_sub[idx] += ok
-                lo[idx] = np.where(ok, nlo, lo0)
-                hi[idx] = np.where(ok, nhi, hi0)
-                if whole and ok.all():
-                    q[...], qd[...] = qn, qdn
+                unit = 1 << (levels - lv)
+                pn = p0 + unit
+                low = pn & -pn  # grow on the coarser grid only: by 2**j where 2**j·unit | pn
+                j = np.minimum(
+                    np.minimum(np.maximum(-d, 0), lv),
+                    np.add(low >= 2 * unit, low >= 4 * unit, dtype=np.int64),
+                )
+                lv_new = np.where(ok, lv - j, np.minimum(np.where(acc_ok, lv + 1, lv + d), levels))
+                p_new = np.where(ok, pn, p0)
+                lo_new, hi_new = np.where(ok, lo_n, lo0), np.where(ok, hi_n, hi0)
+                if whole:
+                    lev, pos, lo, hi = lv_new, p_new, lo_new, hi_new
+                    n_sub += ok
+                    if ok.all():
+                        q, qd = qn, qdn
+                    else:
+                        q[ok], qd[ok] = qn[ok], qdn[ok]
                 else:
+                    lev[idx], pos[idx], lo[idx], hi[idx] = lv_new, p_new, lo_new, hi_new
+                    n_sub[idx] += ok
                     q[idx[ok]], qd[idx[ok]] = qn[ok], qdn[ok]
 
     def step_hold(
@@ -269,6 +337,18 @@ def _exact_where(lo: np.ndarray, hi: np.ndarray, mask: np.ndarray, q: np.ndarray
     """Set ``lo``/``hi`` to the exact smallest gap ``min ‖q_i − q_j‖ − r`` where ``mask``."""
     if mask.any():
         lo[mask] = hi[mask] = min_pair_distance(q[mask]) - r
+
+
+# err <= tol·c⁵ for these c: the level change (−2, −1: grow 4×, 2×; 0 keep; 1, 2, 3 shrink)
+_LEVEL_THRESHOLDS = np.array([0.9 / 4, 0.9 / 2, 1.0, 0.9 * 2, 0.9 * 4]) ** 5
+_LEVEL_DELTAS = np.array([-2, -1, 0, 1, 2, 3], dtype=np.int64)
+
+
+def _level_delta(err: np.ndarray, tol: float) -> np.ndarray:
+    """Halvings to apply after a try with error ``err`` (RK4: ``err ∝ h⁵``): grow 4× or 2×
+    where that step would still give ``0.9⁵ tol``, keep while ``err ≤ tol``, else shrink by the
+    least ``2^Δ`` (``Δ ≤ 3``) with ``2^−Δ ≤ 0.9 (tol/err)^{1/5}`` (NaN or inf: 3)."""
+    return _LEVEL_DELTAS[np.searchsorted(tol * _LEVEL_THRESHOLDS, err)]
 
 
 # ------------------------------------------------------------------------------- simulate
