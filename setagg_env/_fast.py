@@ -165,6 +165,15 @@ def rk4_hold(fp: FastPlan, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: fl
     return q_out, qd_out
 
 
+def offset(fp: FastPlan, x: np.ndarray) -> np.ndarray:
+    """Compiled ``sets.offset`` (``x − P_Xi(x)``) of the plan's balls and boxes, ``x (E, n, 2)``:
+    the same elementwise projection functions, so bitwise the numpy result."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty_like(x)
+    _offset_kernel(x, fp.kind, fp.p1, fp.p2, out)
+    return out
+
+
 def min_pair_distance(q: np.ndarray) -> np.ndarray:
     """Compiled :func:`setagg_env.metrics.min_pair_distance` for ``q (E, n, m)`` (all pairs)."""
     q = np.ascontiguousarray(q, dtype=np.float64)
@@ -193,6 +202,22 @@ if ENABLED:
     _box = numba.njit(**_opts)(st.box_project)
     _law = numba.njit(**_opts)(ctl.set_consensus_torque)
     _bf = numba.njit(**_opts)(ctl._barrier_factor)
+
+    @numba.njit(**_opts)
+    def _offset_kernel(x, kind, p1, p2, out):
+        for e in range(x.shape[0]):
+            for i in range(x.shape[1]):
+                x0 = x[e, i, 0]
+                x1 = x[e, i, 1]
+                if kind[i] == BALL:
+                    d0 = x0 - p1[i, 0]
+                    d1 = x1 - p1[i, 1]
+                    f = _ball(d0 * d0 + d1 * d1, p2[i, 0])
+                    out[e, i, 0] = d0 * f
+                    out[e, i, 1] = d1 * f
+                else:
+                    out[e, i, 0] = x0 - _box(x0, p1[i, 0], p2[i, 0])
+                    out[e, i, 1] = x1 - _box(x1, p1[i, 1], p2[i, 1])
 
     @numba.njit(**_opts)
     def _avoid_all(X, i, R2, R, r):

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _fast
 from . import _fast_env as fe
 from . import control as ctl
 from . import graphs as gr
@@ -356,6 +357,7 @@ class BatchCore:
         self.dt, self.substeps, self.max_cycles = o["dt"], o["substeps"], o["max_cycles"]
         self.tau_max = o["tau_max"]
         self.reward_w: RewardWeights = o["reward"]
+        self._reward_wv: tuple[Any, np.ndarray] = (None, np.empty(0))  # (weights, as an array)
         self.rand: Randomization | None = o["randomize"]
         self.R, self.r = o["R"], o["r"]
         self.eps, self.state_bound = o["eps"], o["state_bound"]
@@ -395,11 +397,12 @@ class BatchCore:
         return np.stack([g.adjacency(float(ti)) for ti in self.t])  # continuously varying weights
 
     def offset(self, q: np.ndarray) -> np.ndarray:
-        return (
-            self.scenario.sets.offset(q - self.shift)
-            if self.rand is not None
-            else self.scenario.sets.offset(q)
-        )
+        """``q_i − P_Xi(q_i)`` per agent (sets moved by each env's shift)."""
+        x = q - self.shift if self.rand is not None else q
+        fp = self.core._fast
+        if self._fast_env and fp is not None and x.ndim == 3:
+            return _fast.offset(fp, x)
+        return self.scenario.sets.offset(x)
 
     # -- reset
     def seed(self, seeds: list[int | None]) -> None:
@@ -609,7 +612,10 @@ class BatchCore:
         q = self.q
         off = self.offset(q) if off is None else off
         d0 = self.dist_to_x0(q)
-        wv = np.array([w.x0, w.x0_log, w.own, w.nbr, w.effort, w.collision, w.success])
+        if self._reward_wv[0] is not w:  # cached per RewardWeights object (frozen)
+            wv = np.array([w.x0, w.x0_log, w.own, w.nbr, w.effort, w.collision, w.success])
+            self._reward_wv = (w, wv)
+        wv = self._reward_wv[1]
         eps5 = 0.2 * self.eps
         if self._fast_env:
             shape = q.shape[:-1]
@@ -757,9 +763,9 @@ def _check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"action must be a numeric array of shape {shape}, got dtype {raw.dtype}")
     if raw.shape != shape:
         raise ValueError(f"action must have shape {shape} (envs, agents, dim), got {raw.shape}")
-    a = raw.astype(np.float64)
-    finite = np.isfinite(a).all(-1)
-    if not finite.all():
+    a = raw if raw.dtype == np.float64 else raw.astype(np.float64)  # read, never written
+    if not np.isfinite(a).all():
+        finite = np.isfinite(a).all(-1)
         bad = [tuple(int(x) for x in ij) for ij in np.argwhere(~finite)[:8]]
         raise ValueError(f"action must be finite; non-finite at (env, agent) {bad}")
     return a

@@ -82,14 +82,24 @@ class SetAggregationEnv(ParallelEnv):
             raise ValueError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
+        live = self.agents
+        m = self.batch.m
+        if len(live) == self.batch.n and actions.keys() == self._index.keys():
+            # fast path (every agent live, one action each): numeric (n, m) rows, finite
+            try:
+                x = np.array([actions[a] for a in live])
+            except (TypeError, ValueError):
+                x = None
+            if x is not None and x.dtype.kind in "biuf" and x.shape == (len(live), m):
+                x = x.astype(np.float64)
+                if np.isfinite(x).all():
+                    return x[None]
         extra = [k for k in actions if k not in self.agents]
         if extra:
             raise ValueError(
                 f"actions for unknown or finished agents {extra}; live agents are {self.agents}"
             )
-        m = self.batch.m
         arr = np.zeros((1, self.batch.n, m))
-        live = self.agents
         if len(actions) == len(live):  # fast path: every action a numeric (m,) array, finite
             try:
                 x = np.array([actions[a] for a in live])
@@ -132,7 +142,6 @@ class SetAggregationEnv(ParallelEnv):
         self._scene.record(info["collided"][0])
         t = bool(term[0])
         tr = bool(trunc[0])
-        out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
         # one tolist() per key: Python bool/int/float per agent (or one per env), then rows
         n = self.batch.n
         keys = list(info) + ["t"]
@@ -142,13 +151,12 @@ class SetAggregationEnv(ParallelEnv):
         rows = list(zip(*cols))
         rews = rew[0].tolist()
         obs_rows = list(obs)  # rows of the step's fresh array: no copy needed
-        for a in live:
-            i = self._index[a]
-            out_obs[a] = obs_rows[i]
-            out_rew[a] = rews[i]
-            out_term[a] = t
-            out_trunc[a] = tr
-            out_info[a] = dict(zip(keys, rows[i]))
+        idx = range(n) if live == self.possible_agents else [self._index[a] for a in live]
+        out_obs = {a: obs_rows[i] for a, i in zip(live, idx)}
+        out_rew = {a: rews[i] for a, i in zip(live, idx)}
+        out_term = dict.fromkeys(live, t)
+        out_trunc = dict.fromkeys(live, tr)
+        out_info = {a: dict(zip(keys, rows[i])) for a, i in zip(live, idx)}
         if t or tr:
             self.agents = []
         if self.render_mode == "human":

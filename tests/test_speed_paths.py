@@ -170,3 +170,11 @@ def test_block_kernel_keeps_envs_apart_and_propagates_nan():
     others = np.arange(E) != 7
     np.testing.assert_array_equal(dirty[0][others], clean[0][others])
     assert np.isnan(dirty[0][7]).any() and np.isnan(dirty[1][7, 3]).all()
+
+
+@pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
+def test_compiled_offset_equals_sets_offset():
+    sc = _mixed_collision_scenario(12)
+    x = np.random.default_rng(5).uniform(-6, 6, (7, 12, 2))
+    x[0, 0] = sc.sets.sets[0].center  # the ball's centre: factor 0, finite
+    np.testing.assert_array_equal(_fast.offset(sc.core()._fast, x), sc.sets.offset(x))
