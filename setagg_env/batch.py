@@ -358,6 +358,7 @@ class BatchCore:
         self.tau_max = o["tau_max"]
         self.reward_w: RewardWeights = o["reward"]
         self._reward_wv: tuple[Any, np.ndarray] = (None, np.empty(0))  # (weights, as an array)
+        self._no_ccd = np.full((self.num_envs, self.n), np.inf)  # min_d without a radius r
         self.rand: Randomization | None = o["randomize"]
         self.R, self.r = o["R"], o["r"]
         self.eps, self.state_bound = o["eps"], o["state_bound"]
@@ -535,18 +536,19 @@ class BatchCore:
         A = self.adjacency()
         q, qd = self.q, self.qd
         h = self.dt / self.substeps
-        min_d = np.full((self.num_envs, self.n), np.inf)  # per agent, over the control period
+        # per agent, the smallest swept pair distance over the control period (only with r)
+        min_d = np.full(q.shape[:-1], np.inf) if self.r is not None else self._no_ccd
         fp = self.core._fast  # the arm's compiled plan (None: other models or sets)
-        with np.errstate(over="ignore", invalid="ignore"):  # divergence is flagged below
-            if fast and fp is not None:  # every substep (and its CCD) in one compiled call
-                q_new, qd_new = np.empty_like(q), np.empty_like(qd)
-                big = q.shape[0] * self.n >= fe.PARALLEL_MIN_AGENTS
-                (fe.hold_steps_parallel if big else fe.hold_steps_serial)(
-                    np.ascontiguousarray(q), np.ascontiguousarray(qd), tau, h, self.substeps,
-                    fp.theta, self.r is not None, q_new, qd_new, min_d,
-                )  # fmt: skip
-                q, qd = q_new, qd_new
-            else:
+        if fast and fp is not None:  # every substep (and its CCD) in one compiled call
+            q_new, qd_new = np.empty_like(q), np.empty_like(qd)
+            big = q.shape[0] * self.n >= fe.PARALLEL_MIN_AGENTS
+            (fe.hold_steps_parallel if big else fe.hold_steps_serial)(
+                np.ascontiguousarray(q), np.ascontiguousarray(qd), tau, h, self.substeps,
+                fp.theta, self.r is not None, q_new, qd_new, min_d,
+            )  # fmt: skip
+            q, qd = q_new, qd_new
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):  # divergence is flagged below
                 for _ in range(self.substeps):
                     q_new, qd_new = self.core.rk4_hold(q, qd, tau, h)
                     if self.r is not None:
@@ -627,8 +629,8 @@ class BatchCore:
                 q, self.qd, off, a, A, d0, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
                 buf, n_col, success,
             )  # fmt: skip
-            terms, r = tuple(buf[:7]), buf[7]
-            own, min_pair_i, speed = buf[9], buf[10], buf[11]
+            rows = list(buf)  # 12 views at once
+            terms, r, own, min_pair_i, speed = rows[:7], rows[7], rows[9], rows[10], rows[11]
         else:
             own = np.sqrt(np.einsum("...m,...m->...", off, off))
             rel = ctl.pair_offsets(q)
