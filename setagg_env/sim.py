@@ -143,13 +143,13 @@ class Core:
         shape = np.shape(q)
         q = np.asarray(q, dtype=np.float64).reshape((-1,) + shape[-2:])
         qd = np.asarray(qd, dtype=np.float64).reshape(q.shape)
-        n_sub = np.zeros(q.shape[0], dtype=np.int64)
+        drive = self._advance_one if q.shape[0] == 1 else self._advance_batch
+        n_sub: Any = 0
         for a, b in segs:
             A = self.adjacency(0.5 * (a + b))
-            drive = self._advance_one if q.shape[0] == 1 else self._advance_batch
             q, qd, ns = drive(law, a, b - a, q, qd, A, barrier, tol, max_halvings)
-            n_sub += ns
-        return q.reshape(shape), qd.reshape(shape), int(n_sub.max(initial=0))
+            n_sub = n_sub + ns
+        return q.reshape(shape), qd.reshape(shape), int(np.max(n_sub, initial=0))
 
     def _try(
         self,
@@ -224,13 +224,15 @@ class Core:
         lo = min_pair_distance(q) - barrier[1]
         hi = lo.copy()
         full, pos, lev, n_sub = 1 << levels, 0, 0, 0
+        thresholds = list(zip((tol * _LEVEL_THRESHOLDS).tolist(), _LEVEL_DELTAS.tolist()))
         while pos < full:
             hh = L * 2.0**-lev
             qn, qdn, err, gap_ok, lo_n, hi_n = self._try(
                 law, a + pos * (L / full), q, qd, hh, A, lo, hi, barrier
             )
-            d = int(_level_delta(err, tol)[0])
-            acc_ok = bool(err[0] <= tol)
+            e = float(err[0])
+            d = next((dl for th, dl in thresholds if e <= th), 3)  # _level_delta (NaN: 3)
+            acc_ok = e <= tol
             if (acc_ok and bool(gap_ok[0])) or lev >= levels:
                 unit = 1 << (levels - lev)
                 pos += unit
