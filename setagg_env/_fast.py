@@ -120,14 +120,16 @@ def rk4_law(
     r = float(law.r) if avoid else 0.5
     q_out = np.empty_like(q)
     qd_out = np.empty_like(qd)
-    par = q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS
+    E = q.shape[0]
     cell = avoid and fp.n >= CELL_LIST_MIN_N
-    if q.shape[0] >= BLOCK_MIN_E and fp.n <= BLOCK_MAX_N and not cell:
+    if E >= BLOCK_MIN_E and fp.n <= BLOCK_MAX_N and not cell:
+        par = E * fp.n >= PARALLEL_MIN_AGENTS and E > BLOCK  # threads take whole blocks
         (_block_parallel if par else _block_serial)(
             q, qd, float(h), fp.theta, fp.kind, fp.p1, fp.p2, ptr, idx, w, deg, float(law.k),
             R, r, avoid, q_out, qd_out,
         )  # fmt: skip
         return q_out, qd_out
+    par = E * fp.n >= PARALLEL_MIN_AGENTS and E > 1  # threads take whole envs
     kernel = _rk4_parallel if par else _rk4_serial
     kernel(
         q,
@@ -160,7 +162,8 @@ def rk4_hold(fp: FastPlan, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: fl
     tau = np.ascontiguousarray(np.broadcast_to(tau, q.shape), dtype=np.float64)
     q_out = np.empty_like(q)
     qd_out = np.empty_like(qd)
-    kernel = _hold_parallel if q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS else _hold_serial
+    par = q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS and q.shape[0] > 1
+    kernel = _hold_parallel if par else _hold_serial
     kernel(q, qd, tau, float(h), fp.theta, q_out, qd_out)
     return q_out, qd_out
 
@@ -178,7 +181,7 @@ def min_pair_distance(q: np.ndarray) -> np.ndarray:
     """Compiled :func:`setagg_env.metrics.min_pair_distance` for ``q (E, n, m)`` (all pairs)."""
     q = np.ascontiguousarray(q, dtype=np.float64)
     n = q.shape[-2]
-    big = q.shape[0] * n * n >= 16 * PARALLEL_MIN_AGENTS
+    big = q.shape[0] * n * n >= 16 * PARALLEL_MIN_AGENTS and q.shape[0] > 1
     return (_min_pair_parallel if big else _min_pair_serial)(q)
 
 

@@ -541,7 +541,7 @@ class BatchCore:
         fp = self.core._fast  # the arm's compiled plan (None: other models or sets)
         if fast and fp is not None:  # every substep (and its CCD) in one compiled call
             q_new, qd_new = np.empty_like(q), np.empty_like(qd)
-            big = q.shape[0] * self.n >= fe.PARALLEL_MIN_AGENTS
+            big = q.shape[0] * self.n >= fe.PARALLEL_MIN_AGENTS and q.shape[0] > 1
             (fe.hold_steps_parallel if big else fe.hold_steps_serial)(
                 np.ascontiguousarray(q), np.ascontiguousarray(qd), tau, h, self.substeps,
                 fp.theta, self.r is not None, q_new, qd_new, min_d,
