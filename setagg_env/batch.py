@@ -519,11 +519,13 @@ class BatchCore:
 
     # -- step
     def step(
-        self, action: np.ndarray
+        self, action: np.ndarray, checked: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Apply normalized actions ``(E, n, m)`` in ``[-1, 1]`` (τ = τ_max·a) for one control
-        period. Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``."""
-        a = _check_action(action, self.q.shape)
+        period. Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``.
+        ``checked=True``: ``action`` is already a finite float64 array of that shape (the
+        PettingZoo env validates its action dict itself)."""
+        a = action if checked else _check_action(action, self.q.shape)
         fast = self._fast_env
         if fast:
             raw, a, tau = a, np.empty_like(a), np.empty_like(a)

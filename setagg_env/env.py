@@ -136,7 +136,7 @@ class SetAggregationEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called with no live agents: call reset() first")
         arr = self._actions_array(actions)
-        obs, rew, term, trunc, info = self.batch.step(arr)
+        obs, rew, term, trunc, info = self.batch.step(arr, checked=True)
         obs = obs[0]
         live = list(self.agents)
         self._scene.record(info["collided"][0])
@@ -145,8 +145,7 @@ class SetAggregationEnv(ParallelEnv):
         # one tolist() per key: Python bool/int/float per agent (or one per env), then rows
         n = self.batch.n
         keys = list(info) + ["t"]
-        cols = [v[0].tolist() for v in info.values()]
-        cols = [c if isinstance(c, list) else [c] * n for c in cols]
+        cols = [v[0].tolist() if v.ndim == 2 else [v[0].item()] * n for v in info.values()]
         cols.append([float(self.batch.t[0])] * n)
         rows = list(zip(*cols))
         rews = rew[0].tolist()
@@ -207,7 +206,10 @@ class SceneRenderer:
         self._outlines = None
 
     def record(self, collided: np.ndarray | None = None) -> None:
-        """After a step: extend the trail; ``collided (n,)`` marks agents red."""
+        """After a step: extend the trail; ``collided (n,)`` marks agents red (nothing to keep
+        without a render mode)."""
+        if self.render_mode is None:
+            return
         self.trail.append(self.batch.q[self.index].copy())
         del self.trail[: -self.trail_len]
         self.collided = None if collided is None else np.asarray(collided, dtype=bool).copy()
