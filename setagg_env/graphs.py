@@ -212,7 +212,8 @@ class Graph(GraphProcess):
             raise ValueError(f"A must be a square matrix (..., n, n), got shape {arr.shape}")
         if arr.shape[-1] < 1:
             raise ValueError(f"A must have at least one agent, got shape {arr.shape}")
-        asym = np.abs(arr - np.swapaxes(arr, -1, -2))
+        asym = arr - np.swapaxes(arr, -1, -2)  # one n×n temporary, reused below
+        np.abs(asym, out=asym)
         if np.any(asym > SYMMETRY_TOL):
             idx = tuple(int(k) for k in np.unravel_index(np.argmax(asym), arr.shape))
             raise ValueError(
@@ -224,7 +225,8 @@ class Graph(GraphProcess):
             raise ValueError(f"A must have a zero diagonal (no self loops), got diagonal {diag!r}")
         if np.any(arr < 0):
             raise ValueError(f"A must be nonnegative, got min entry {arr.min()!r}")
-        out = 0.5 * (arr + np.swapaxes(arr, -1, -2))
+        out = np.add(arr, np.swapaxes(arr, -1, -2), out=asym)
+        out *= 0.5
         n = out.shape[-1]
         out[..., np.arange(n), np.arange(n)] = 0.0
         self._A = _readonly(out)

@@ -18,6 +18,24 @@ from ._validate import as_array, positive
 from .dynamics import Lagrangian, TwoLinkArm, dynamics_from_dict
 
 
+def _closest_pair(q: np.ndarray) -> tuple[int, int, float]:
+    """``(i, j, ‖q_i − q_j‖)`` of the closest pair of ``q (n, m)``: all pairs for small ``n``, a
+    k-d tree (O(n log n) time, O(n) memory) from 128 agents on."""
+    n = q.shape[0]
+    if n < 2:
+        return 0, 0, float("inf")
+    if n < 128:
+        rel = ctl.pair_offsets(q)
+        d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(n, np.inf))
+        i, j = np.unravel_index(np.argmin(d), d.shape)
+        return int(i), int(j), float(d[i, j])
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(q).query(q, k=2)
+    i = int(np.argmin(dist[:, 1]))
+    return i, int(idx[i, 1]), float(dist[i, 1])
+
+
 @dataclass
 class Scenario:
     """Everything one experiment needs: agents' model, local sets, graph, initial state, law."""
@@ -121,12 +139,10 @@ class Scenario:
         else:
             gr.check_connectivity(self.graph, theorem, horizon=self.t_final)
         if law.avoids_collisions:
-            rel = ctl.pair_offsets(self.q0)
-            d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(self.n, np.inf))
-            i, j = np.unravel_index(np.argmin(d), d.shape)
-            if d[i, j] <= law.r:  # type: ignore[attr-defined]
+            i, j, dij = _closest_pair(self.q0)
+            if dij <= law.r:  # type: ignore[attr-defined]
                 raise ValueError(
-                    f"q0: agents {i} and {j} start {d[i, j]:.4g} apart, within the safety radius "
+                    f"q0: agents {i} and {j} start {dij:.4g} apart, within the safety radius "
                     f"r={law.r} of control3 (Theorem 3 needs every initial distance > r)"
                 )  # type: ignore[attr-defined]
 
