@@ -113,6 +113,23 @@ def test_initial_pair_within_r_is_an_error_naming_the_agents():
     sa.Scenario(**_base(q0=q0)).validate_for(law)
 
 
+@pytest.mark.parametrize("n", [127, 128, 300])
+def test_initial_closest_pair_many_agents(n):
+    """The closest-pair check (all pairs below 128 agents, a k-d tree from 128 on) names the
+    pair within r, in either order, and passes a start just outside r."""
+    side = int(np.ceil(np.sqrt(n)))
+    q0 = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 1.0
+    q0[n - 7] = q0[40] + (0.15, 0.0)
+    sets = [sa.sets.Ball([0.0, 0.0], 100.0)] * n
+    graph = gr.from_edges(n, [(i, i + 1) for i in range(n - 1)])
+    law = ctl.CollisionAvoiding(k=1.0, R=2.0, r=0.2)
+    sc = sa.Scenario(dy.TwoLinkArm(), sets, graph, q0, None, law)
+    with pytest.raises(ValueError, match=rf"agents ({40} and {n - 7}|{n - 7} and {40}) start 0.15"):
+        sc.validate_for(law)
+    q0[n - 7] = q0[40] + (0.0, 0.25)
+    sa.Scenario(dy.TwoLinkArm(), sets, graph, q0, None, law).validate_for(law)
+
+
 def test_disconnected_graph_warns_theorem_1():
     sc = sa.Scenario(**_base(graph=gr.ladder_rows(8)))
     with pytest.warns(UserWarning, match="Theorem 1"):
