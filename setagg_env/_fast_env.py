@@ -246,14 +246,18 @@ if ENABLED:
 
     @numba.njit(**_opts)
     def out_of_bounds(q, qd, bound, bad):
-        """``bad[e]``: some coordinate of env e is NaN, infinite or beyond ``bound``."""
+        """``bad[e]``: some coordinate of env e is NaN, infinite or beyond ``bound``; returns
+        whether any env is bad."""
         E, n, m = q.shape
+        anybad = False
         for e in range(E):
             b = False
             for i in range(n):
                 for d in range(m):
                     b = b or not (abs(q[e, i, d]) <= bound and abs(qd[e, i, d]) <= bound)
             bad[e] = b
+            anybad = anybad or b
+        return anybad
 
     @numba.njit(**_opts)
     def _swept_env(q0, q1, out):

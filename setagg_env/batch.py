@@ -564,15 +564,16 @@ class BatchCore:
         sb = self.state_bound
         if fast:
             bad = np.empty(q.shape[0], dtype=bool)
-            fe.out_of_bounds(q, qd, float(sb), bad)
+            any_bad = fe.out_of_bounds(q, qd, float(sb), bad)
         else:
             bad = ~((np.abs(q) <= sb).all((-1, -2)) & (np.abs(qd) <= sb).all((-1, -2)))
-        if bad.any():  # keep the last finite state: never a NaN observation
+            any_bad = bad.any()
+        if any_bad:  # keep the last finite state: never a NaN observation
             q = np.where(bad[:, None, None], self.q, q)
             qd = np.where(bad[:, None, None], self.qd, qd)
         self.q, self.qd = q, qd
-        self.t = self.t + self.dt
-        self.steps = self.steps + 1
+        self.t += self.dt
+        self.steps += 1
         A_new = self.adjacency()
         off = self.offset(q)
         obs = self.observe(A_new, off=off)
