@@ -260,6 +260,20 @@ if ENABLED:
         return anybad
 
     @numba.njit(**_opts)
+    def post_step(q, qd, a, A_obs, A_rew, params, K, S, R2, kind, p1, p2, shift, P0, Ed, L2s,
+                  r, eps, spread_too, dt, eps5, w, obs, off, d0, buf, n_col, success):  # fmt: skip
+        """What :meth:`BatchCore.step` computes after the substeps, in one call (no Python glue
+        between the kernels): ``off`` (``_fast.offset`` of ``q − shift``), ``d0`` (the X₀ polygon
+        distance), :func:`observe` into ``obs`` and :func:`reward` into ``buf``/``n_col``/
+        ``success``."""
+        E, n, m = q.shape
+        x = q - shift  # sets and X0 moved by each env's shift (zeros without randomization)
+        _fast._offset_kernel(x, kind, p1, p2, off)
+        polygon_distance(x.reshape((E * n, m)), P0, Ed, L2s, d0.reshape(E * n))
+        observe(q, qd, off, A_obs, params, K, S, R2, obs)
+        reward(q, qd, off, a, A_rew, d0, r, eps, spread_too, dt, eps5, w, buf, n_col, success)
+
+    @numba.njit(**_opts)
     def _swept_env(q0, q1, out):
         """:func:`swept_min` of one env: ``q0``/``q1 (n, m)``, ``out (n,)``."""
         n, m = q0.shape

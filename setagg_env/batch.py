@@ -575,9 +575,24 @@ class BatchCore:
         self.t += self.dt
         self.steps += 1
         A_new = self.adjacency()
-        off = self.offset(q)
-        obs = self.observe(A_new, off=off)
-        reward, info = self.reward(a, A, min_d, off=off)
+        if fast and fp is not None and self._x0_rings is not None:
+            # offsets, observations, X0 distances and reward rows in one compiled call
+            E, n, L = self.num_envs, self.n, self.layout
+            obs = np.empty((E, n, L.size), dtype=np.float32)
+            off, d0 = np.empty_like(q), np.empty((E, n))
+            buf, n_col, success = self._reward_buffers()
+            wv, eps5, r_ = self._reward_consts()
+            R2 = 0.0 if self.R is None else float(self.R) ** 2
+            fe.post_step(
+                q, qd, a, A_new, A, self.params, L.K, L.S, R2, fp.kind, fp.p1, fp.p2, self.shift,
+                *self._x0_rings, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
+                obs, off, d0, buf, n_col, success,
+            )  # fmt: skip
+            reward, info = self._reward_info(buf, d0, n_col, success, min_d)
+        else:
+            off = self.offset(q)
+            obs = self.observe(A_new, off=off)
+            reward, info = self.reward(a, A, min_d, off=off)
         info["clipped"] = clipped
         info["diverged"] = bad
         if self.config.terminate_on_collision:
@@ -613,27 +628,17 @@ class BatchCore:
         ``min_d_env``: the smallest pair distance swept during the step (continuous collision
         detection), per agent ``(E, n)`` or per env ``(E,)``; ``off``: :meth:`offset` of the
         current state, if already computed."""
-        w = self.reward_w
         q = self.q
         off = self.offset(q) if off is None else off
         d0 = self.dist_to_x0(q)
-        if self._reward_wv[0] is not w:  # cached per RewardWeights object (frozen)
-            wv = np.array([w.x0, w.x0_log, w.own, w.nbr, w.effort, w.collision, w.success])
-            self._reward_wv = (w, wv)
-        wv = self._reward_wv[1]
-        eps5 = 0.2 * self.eps
+        wv, eps5, r_ = self._reward_consts()
         if self._fast_env:
-            shape = q.shape[:-1]
-            buf = np.empty((12,) + shape)
-            n_col = np.empty(shape, dtype=np.int64)
-            success = np.empty(shape, dtype=bool)
-            r_ = -1.0 if self.r is None else float(self.r)  # r < 0: no pair counts
+            buf, n_col, success = self._reward_buffers()
             fe.reward(
                 q, self.qd, off, a, A, d0, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
                 buf, n_col, success,
             )  # fmt: skip
-            rows = list(buf)  # 12 views at once
-            terms, r, own, min_pair_i, speed = rows[:7], rows[7], rows[9], rows[10], rows[11]
+            return self._reward_info(buf, d0, n_col, success, min_d_env)
         else:
             own = np.sqrt(np.einsum("...m,...m->...", off, off))
             rel = ctl.pair_offsets(q)
@@ -648,15 +653,40 @@ class BatchCore:
             success = self.at_target(d0, dist.max(-1))
             *terms, r = fe.reward_terms(d0, own, nbr, effort, n_col, success, self.dt, eps5, wv)
             speed = mt.speeds(self.qd)
+        return self._reward_info(
+            (*terms, r, d0, own, min_pair_i, speed), d0, n_col, success, min_d_env
+        )
+
+    def _reward_consts(self) -> tuple[np.ndarray, float, float]:
+        """The kernel's reward constants: weights as an array (cached per frozen
+        :class:`RewardWeights`), ``ε/5``, and ``r`` (``-1``: no pair counts as a collision)."""
+        w = self.reward_w
+        if self._reward_wv[0] is not w:
+            wv = np.array([w.x0, w.x0_log, w.own, w.nbr, w.effort, w.collision, w.success])
+            self._reward_wv = (w, wv)
+        return self._reward_wv[1], 0.2 * self.eps, -1.0 if self.r is None else float(self.r)
+
+    def _reward_buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        shape = self.q.shape[:-1]
+        return np.empty((12,) + shape), np.empty(shape, np.int64), np.empty(shape, bool)
+
+    def _reward_info(self, rows, d0, n_col, success, min_d_env):
+        """``(reward, info)`` from the per-agent rows (the seven terms, the reward before
+        ``global_mix``, d0, own-set distance, nearest other agent, speed: ``fe.reward``'s
+        layout) and the collision count."""
+        rows = list(rows)  # of a (12, E, n) buffer: 12 views at once
+        terms, r, own, min_pair_i, speed = rows[:7], rows[7], rows[9], rows[10], rows[11]
+        w = self.reward_w
+        swept = np.asarray(min_d_env, dtype=np.float64)
         if self.r is not None:
-            collided = n_col > 0
-            swept = np.asarray(min_d_env)
             if swept.ndim == 1:  # per env: flag the agents that end near another one
-                collided |= (swept < self.r)[:, None] & (min_pair_i < 2 * self.r)
+                collided = (n_col > 0) | ((swept < self.r)[:, None] & (min_pair_i < 2 * self.r))
+                swept = min_pair_i  # the info field is per agent
             else:  # per agent: a pair that passed through each other within the step
-                collided |= swept < self.r
+                collided = (n_col > 0) | (swept < self.r)
         else:
             collided = np.zeros(n_col.shape, dtype=bool)
+            swept = min_pair_i
         if w.global_mix > 0:
             r = (1 - w.global_mix) * r + w.global_mix * r.mean(-1, keepdims=True)
         names = ("r_x0", "r_x0_log", "r_own", "r_nbr", "r_effort", "r_collision", "r_success")
@@ -664,11 +694,7 @@ class BatchCore:
         info["dist_to_x0"] = d0
         info["dist_to_own_set"] = own
         info["min_pair_dist"] = min_pair_i
-        info["swept_min_pair_dist"] = (
-            np.broadcast_to(np.asarray(min_d_env, dtype=np.float64), min_pair_i.shape)
-            if np.ndim(min_d_env) == 2 and self.r is not None
-            else min_pair_i
-        )
+        info["swept_min_pair_dist"] = swept
         info["collided"] = collided
         info["at_target"] = success
         info["speed"] = speed
