@@ -335,7 +335,7 @@ def plan(args) -> list[dict[str, Any]]:
     specs: list[dict[str, Any]] = []
     for name in ("core-fixed", "core-collision"):
         for E in Es:
-            for th in threads if E >= 1024 else [1]:  # one env per thread would idle the rest
+            for th in threads:  # below 2048 agents (or with one env) the core stays serial
                 specs.append({"name": name, "num_envs": E, "threads": th, "seconds": s})
     specs += [
         {"name": "parallel_env", "num_envs": 1, "threads": 1, "seconds": s},
