@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _fast
+from .sets import edge_cross, segment_param  # the polygon primitives (one implementation)
 
 ENABLED = _fast.ENABLED
 PARALLEL_MIN_AGENTS = _fast.PARALLEL_MIN_AGENTS
@@ -19,17 +20,6 @@ SORT_INSERTION_MAX_N = 64  # sensed slots: insertion sort up to this many agents
 
 
 # ------------------------------------------------------------------ elementwise (arrays or scalars)
-
-
-def segment_param(wx, wy, ex, ey, l2s):
-    """Clipped parameter ``t ∈ [0, 1]`` of the point nearest to ``w`` on the segment ``t·e``
-    (``l2s = ‖e‖²``, 1 for a degenerate edge)."""
-    return np.minimum(np.maximum((wx * ex + wy * ey) / l2s, 0.0), 1.0)
-
-
-def edge_cross(wx, wy, ex, ey):
-    """``e × w``: ≥ 0 when ``w`` lies left of the edge (inside a CCW polygon's half-plane)."""
-    return ex * wy - ey * wx
 
 
 def swept_param(a, b):

@@ -334,12 +334,24 @@ class _PolytopeKernel(_Kernel):
         )
 
 
+def segment_param(wx, wy, ex, ey, l2s):
+    """Clipped parameter ``t ∈ [0, 1]`` of the point nearest to ``w`` on the segment ``t·e``
+    (``l2s = ‖e‖²``, 1 for a degenerate edge). Elementwise: used on arrays by the polygon
+    kernels here and on scalars by the compiled env (:mod:`setagg_env._fast_env`)."""
+    return np.minimum(np.maximum((wx * ex + wy * ey) / l2s, 0.0), 1.0)
+
+
+def edge_cross(wx, wy, ex, ey):
+    """``e × w``: ≥ 0 when ``w`` lies left of the edge (inside a CCW polygon's half-plane)."""
+    return ex * wy - ey * wx
+
+
 def _segments_nearest(x: np.ndarray, P0: np.ndarray, E: np.ndarray) -> np.ndarray:
     """Nearest point to ``x (..., k, 2)`` on the segments ``P0 + t E`` ``(k, K, 2)``."""
     L2 = np.einsum("kei,kei->ke", E, E)
     L2s = np.where(L2 > 0, L2, 1.0)
     w = x[..., None, :] - P0  # (..., k, K, 2)
-    t = np.clip(np.einsum("...kei,kei->...ke", w, E) / L2s, 0.0, 1.0)
+    t = segment_param(w[..., 0], w[..., 1], E[..., 0], E[..., 1], L2s)
     pts = P0 + t[..., None] * E
     d2 = np.einsum("...i,...i->...", x[..., None, :] - pts, x[..., None, :] - pts)
     best = np.argmin(d2, axis=-1)
@@ -365,8 +377,7 @@ class _ConvexPolygonKernel(_Kernel):
 
     def project(self, x: np.ndarray) -> np.ndarray:
         w = x[..., None, :] - self.P0
-        cross = self.E[..., 0] * w[..., 1] - self.E[..., 1] * w[..., 0]
-        inside = np.all(cross >= 0.0, axis=-1)
+        inside = np.all(edge_cross(w[..., 0], w[..., 1], self.E[..., 0], self.E[..., 1]) >= 0.0, -1)
         if inside.all():
             return x.copy()
         # nearest boundary points for the outside points only (a point and its set's ring)
@@ -377,7 +388,7 @@ class _ConvexPolygonKernel(_Kernel):
         P0, E = self.P0[j], self.E[j]  # (M, K, 2)
         L2 = np.einsum("mki,mki->mk", E, E)
         wo = xo[:, None, :] - P0
-        t = np.clip(np.einsum("mki,mki->mk", wo, E) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+        t = segment_param(wo[..., 0], wo[..., 1], E[..., 0], E[..., 1], np.where(L2 > 0, L2, 1.0))
         pts = P0 + t[..., None] * E
         d = xo[:, None, :] - pts
         best = np.argmin(np.einsum("mki,mki->mk", d, d), axis=-1)
