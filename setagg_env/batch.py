@@ -497,12 +497,13 @@ class BatchCore:
                 return np.take_along_axis(a, order[..., None] if a.ndim == 4 else order, axis=2)
 
             relv = ctl.pair_offsets(self.qd)
-            nb = np.zeros((E, n, L.K, L.nbr_width))
+            nb = np.zeros((E, n, L.K, L.nbr_width))  # slots beyond n stay empty (zeros)
+            k = order.shape[-1]
             mk = take(mask)
-            nb[..., :m] = take(rel) * mk[..., None]
-            nb[..., m : 2 * m] = take(relv) * mk[..., None]
-            nb[..., 2 * m] = take(A)
-            nb[..., 2 * m + 1] = mk
+            nb[..., :k, :m] = take(rel) * mk[..., None]
+            nb[..., :k, m : 2 * m] = take(relv) * mk[..., None]
+            nb[..., :k, 2 * m] = take(A)
+            nb[..., :k, 2 * m + 1] = mk
             out[..., sl["nbr"]] = nb.reshape(E, n, -1)
         if L.S:
             d2 = np.einsum("eijm,eijm->eij", rel, rel)
@@ -510,8 +511,9 @@ class BatchCore:
             order = np.argsort(d2, axis=-1, kind="stable")[..., : L.S]
             near = np.take_along_axis(d2, order, axis=2) < self.R**2
             se = np.zeros((E, n, L.S, m + 1))
-            se[..., :m] = np.take_along_axis(rel, order[..., None], axis=2) * near[..., None]
-            se[..., m] = near
+            k = order.shape[-1]
+            se[..., :k, :m] = np.take_along_axis(rel, order[..., None], axis=2) * near[..., None]
+            se[..., :k, m] = near
             out[..., sl["sensed"]] = se.reshape(E, n, -1)
         if L.p:
             out[..., sl["params"]] = self.params

@@ -112,3 +112,16 @@ def test_fused_substeps_threaded_batch_equals_numpy() -> None:
         assert np.array_equal(fast.q, plain.q) and np.array_equal(fast.qd, plain.qd)
         for k in ("swept_min_pair_dist", "collided"):
             assert np.array_equal(out_f[4][k], out_p[4][k]), k
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["fixed", "collision-complete"])
+def test_more_slots_than_agents_equal_paths(name: str) -> None:
+    """``neighbor_slots``/``sensed_slots`` beyond n: empty (zero) slots on both paths."""
+    n = 8 if name == "fixed" else 16
+    opts = {"neighbor_slots": n + 3, "sensed_slots": n + 2 if name != "fixed" else 0}
+    fast, plain = _pair(name, opts)
+    assert np.array_equal(fast.observe(dtype=np.float64), plain.observe(dtype=np.float64))
+    d = fast.layout.decode(fast.observe())
+    assert d["nbr_mask"][..., : n - 1].any() and not d["nbr_mask"][..., n - 1 :].any()
+    assert not d["nbr_rel"][..., n - 1 :, :].any()  # at most n - 1 neighbours
