@@ -595,6 +595,21 @@ if ENABLED:
             vy + h6 * (a1y + 2 * a2y + 2 * a3y + a4y),
         )
 
+    @numba.njit(**_vopts)
+    def _arm_v(t1, t2, t3, qy, vx, vy, tx, ty):  # dynamics.arm_qdd with the vectorised sincos
+        s, c = sincos(qy)
+        return _arm_cs_v(t1, t2, t3, c, s, vx, vy, tx, ty)
+
+    def _with_globals(fn, suffix, **names):
+        """``fn``'s code under another name with some globals replaced (a variant to compile)."""
+        g = types.FunctionType(fn.__code__, {**fn.__globals__, **names}, fn.__name__ + suffix)
+        g.__qualname__ = fn.__qualname__ + suffix
+        return g
+
+    # the same RK4 of a held torque with the vectorisable arm (sincos, FMA): for loops over many
+    # arms (the env's substeps, _fast_env.hold_steps); within ~1e-15 of _hold_agent
+    _hold_agent_v = numba.njit(**_vopts)(_with_globals(_hold_agent.py_func, "_v", _arm=_arm_v))
+
     def _hold_batch_py(q, qd, tau, h, theta, q_out, qd_out):
         E, n, _ = q.shape
         for e in numba.prange(E):

@@ -311,7 +311,7 @@ if ENABLED:
             xn = np.empty_like(x)
             for _ in range(substeps):
                 for i in range(n):
-                    a, b, c, d = _fast._hold_agent(
+                    a, b, c, d = _fast._hold_agent_v(
                         x[i, 0], x[i, 1], v[i, 0], v[i, 1], tau[e, i, 0], tau[e, i, 1], theta[i], h
                     )
                     xn[i, 0] = a
@@ -324,8 +324,9 @@ if ENABLED:
             q_out[e] = x
             qd_out[e] = v
 
-    # BatchCore.step's substep loop in one call: ``substeps`` RK4 steps of each arm under its held
-    # torque (the same `_fast._hold_agent` as Core.rk4_hold, so bitwise its result) and, with
-    # ``ccd``, the swept pair distances of every substep (swept_min) folded into ``min_d``
+    # BatchCore.step's substep loop in one call: ``substeps`` RK4 steps of each arm under its
+    # held torque (`_fast._hold_agent` with the vectorised sincos: Core.rk4_hold's step to
+    # ~1e-15) and, with ``ccd``, the swept pair distances of every substep (swept_min) folded
+    # into ``min_d``
     hold_steps_parallel = numba.njit(parallel=True, **_opts)(_hold_steps_py)
     hold_steps_serial = numba.njit(**_opts)(_fast._serial_copy(_hold_steps_py))

@@ -102,16 +102,17 @@ def test_fresh_arrays_per_step() -> None:
 @needs_numba
 def test_fused_substeps_threaded_batch_equals_numpy() -> None:
     """BatchCore.step's one-call substeps + CCD, split across threads (E·n ≥ PARALLEL_MIN_AGENTS),
-    equal the numpy substep loop bitwise."""
+    equal the numpy substep loop (to rounding: the fused loop uses the vectorised sincos)."""
     E = -(-fe.PARALLEL_MIN_AGENTS // 16)
     fast, plain = _pair("collision-complete", {"randomize": {"q0_range": 6.0}}, E=E)
     rng = np.random.default_rng(4)
     for _ in range(3):
         a = rng.uniform(-1, 1, fast.q.shape)
         out_f, out_p = fast.step(a), plain.step(a)
-        assert np.array_equal(fast.q, plain.q) and np.array_equal(fast.qd, plain.qd)
-        for k in ("swept_min_pair_dist", "collided"):
-            assert np.array_equal(out_f[4][k], out_p[4][k]), k
+        _close(fast.q, plain.q)
+        _close(fast.qd, plain.qd)
+        _close(out_f[4]["swept_min_pair_dist"], out_p[4]["swept_min_pair_dist"])
+        assert np.array_equal(out_f[4]["collided"], out_p[4]["collided"])
 
 
 @needs_numba
