@@ -76,13 +76,19 @@ if ENABLED:
     @numba.njit(**_opts)
     def polygon_distance(x, P0, Ed, L2s, out):
         """Compiled :func:`polygon_distance_np` for ``x (N, 2)`` into ``out (N,)``; ``P0``,
-        ``Ed`` as ``(2, K)`` (coordinate-major, so the edge loops vectorise)."""
+        ``Ed`` as ``(2, K)`` (coordinate-major, so the edge loops vectorise). A NaN point gives
+        NaN; an infinite one inf (edges whose distance is NaN there are skipped)."""
         K = P0.shape[1]
         ax, ay, ex, ey = P0[0], P0[1], Ed[0], Ed[1]
         d2 = np.empty(K)
+        acc = np.empty(8)  # 8 running minima: independent chains (min is exact in any order)
+        K8 = K - K % 8
         for p in range(x.shape[0]):
             px = x[p, 0]
             py = x[p, 1]
+            if not (px == px and py == py):  # NaN point: NaN, as the numpy path
+                out[p] = np.nan
+                continue
             neg = 0
             for k in range(K):
                 neg += not (_cross(px - ax[k], py - ay[k], ex[k], ey[k]) >= 0.0)
@@ -94,9 +100,16 @@ if ENABLED:
                 dx = px - (ax[k] + t * ex[k])
                 dy = py - (ay[k] + t * ey[k])
                 d2[k] = dx * dx + dy * dy
-            best = d2[0]
-            for k in range(1, K):
-                best = min(best, d2[k])
+            acc[:] = np.inf
+            for k0 in range(0, K8, 8):
+                for u in range(8):
+                    v = d2[k0 + u]
+                    acc[u] = v if v < acc[u] else acc[u]
+            best = np.inf
+            for u in range(8):
+                best = acc[u] if acc[u] < best else best
+            for k in range(K8, K):
+                best = d2[k] if d2[k] < best else best
             out[p] = np.sqrt(best)
 
     @numba.njit(**_opts)

@@ -70,6 +70,10 @@ def test_polygon_distance_equals_sets() -> None:
         out = np.empty(len(x))
         fe.polygon_distance(x, *rings, out)
         np.testing.assert_array_equal(out, ref)
+        bad = np.array([[np.nan, 0.0], [0.0, np.inf], [-np.inf, 3.0]])
+        out = np.empty(3)
+        fe.polygon_distance(bad, *rings, out)
+        assert np.isnan(out[0]) and np.all(out[1:] == np.inf)
 
 
 @needs_numba
