@@ -77,6 +77,23 @@ def _timed(step, agents_per_step: float, seconds: float, warmup: int = 3) -> dic
 # ----------------------------------------------------------------------------- measurements
 
 
+def _dict_steps(env: Any, acts: Any):
+    """``step()`` for :func:`_timed` on a PettingZoo parallel env: the dict API with pre-drawn
+    actions ``acts (k, n, ...)`` in turn, a reset when the episode ends; returns agent-steps."""
+    st = {"k": 0}
+
+    def step() -> int:
+        if not env.agents:
+            env.reset()
+        a = acts[st["k"] % len(acts)]
+        st["k"] += 1
+        agents = env.agents
+        env.step({ag: a[i] for i, ag in enumerate(agents)})
+        return len(agents)
+
+    return step
+
+
 def collision8():
     """The first 8 agents of collision-complete: rectangles X1..X8, rows 1-2 of the 4x4 grid
     (spacing 3), complete graph, control3 (k = 1, R = 2, r = 0.2)."""
@@ -136,18 +153,7 @@ def bench_parallel_env(seconds: float) -> dict[str, Any]:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (1024, env.batch.n, env.batch.m)).astype(np.float32)
-    st = {"k": 0}
-
-    def step():
-        if not env.agents:
-            env.reset()
-        a = acts[st["k"] % 1024]
-        st["k"] += 1
-        agents = env.agents
-        env.step({ag: a[i] for i, ag in enumerate(agents)})
-        return len(agents)
-
-    return {"n_agents": env.batch.n, "num_envs": 1, **_timed(step, 0, seconds)}
+    return {"n_agents": env.batch.n, "num_envs": 1, **_timed(_dict_steps(env, acts), 0, seconds)}
 
 
 def bench_vec_env(E: int, seconds: float) -> dict[str, Any]:
@@ -177,18 +183,7 @@ def bench_mpe2(seconds: float) -> dict[str, Any]:
     rng = np.random.default_rng(0)
     shape = env.action_space(env.agents[0]).shape
     acts = rng.uniform(0, 1, (1024, 8) + shape).astype(np.float32)
-    st = {"k": 0}
-
-    def step():
-        if not env.agents:
-            env.reset()
-        a = acts[st["k"] % 1024]
-        st["k"] += 1
-        agents = env.agents
-        env.step({ag: a[i] for i, ag in enumerate(agents)})
-        return len(agents)
-
-    return {"n_agents": 8, "num_envs": 1, **_timed(step, 0, seconds)}
+    return {"n_agents": 8, "num_envs": 1, **_timed(_dict_steps(env, acts), 0, seconds)}
 
 
 def bench_vmas(E: int, seconds: float) -> dict[str, Any]:

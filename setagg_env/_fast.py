@@ -44,6 +44,12 @@ SINCOS_MAX = 1e6  # |q_y| up to which the vectorised sincos is used (libm beyond
 BALL, BOX = 0, 1
 
 
+def threaded(E: int, n: int) -> bool:
+    """Whether a batch of ``E`` envs × ``n`` agents is split across threads (by env): at least
+    ``PARALLEL_MIN_AGENTS`` agents and two envs."""
+    return E * n >= PARALLEL_MIN_AGENTS and E > 1
+
+
 class FastPlan:
     """Per-agent parameter arrays of a (model, sets) pair the kernel supports."""
 
@@ -129,8 +135,7 @@ def rk4_law(
             R, r, avoid, q_out, qd_out,
         )  # fmt: skip
         return q_out, qd_out
-    par = E * fp.n >= PARALLEL_MIN_AGENTS and E > 1  # threads take whole envs
-    kernel = _rk4_parallel if par else _rk4_serial
+    kernel = _rk4_parallel if threaded(E, fp.n) else _rk4_serial
     kernel(
         q,
         qd,
@@ -162,8 +167,7 @@ def rk4_hold(fp: FastPlan, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: fl
     tau = np.ascontiguousarray(np.broadcast_to(tau, q.shape), dtype=np.float64)
     q_out = np.empty_like(q)
     qd_out = np.empty_like(qd)
-    par = q.shape[0] * fp.n >= PARALLEL_MIN_AGENTS and q.shape[0] > 1
-    kernel = _hold_parallel if par else _hold_serial
+    kernel = _hold_parallel if threaded(q.shape[0], fp.n) else _hold_serial
     kernel(q, qd, tau, float(h), fp.theta, q_out, qd_out)
     return q_out, qd_out
 
@@ -349,20 +353,15 @@ if ENABLED:
                     VS[i, c] = Acc[i, c]
                     X[i, c] = qe[i, c] + hh * ve[i, c]
                     V[i, c] = ve[i, c] + hh * Acc[i, c]  # k2x
-            _stage(X, V, Acc, *args)  # k2v
-            for i in range(n):
-                for c in range(2):
-                    QS[i, c] = QS[i, c] + 2 * V[i, c]
-                    VS[i, c] = VS[i, c] + 2 * Acc[i, c]
-                    X[i, c] = qe[i, c] + hh * V[i, c]
-                    V[i, c] = ve[i, c] + hh * Acc[i, c]  # k3x
-            _stage(X, V, Acc, *args)  # k3v
-            for i in range(n):
-                for c in range(2):
-                    QS[i, c] = QS[i, c] + 2 * V[i, c]
-                    VS[i, c] = VS[i, c] + 2 * Acc[i, c]
-                    X[i, c] = qe[i, c] + h * V[i, c]
-                    V[i, c] = ve[i, c] + h * Acc[i, c]  # k4x
+            for stage in range(2):  # k2v, k3v
+                _stage(X, V, Acc, *args)
+                cs = hh if stage == 0 else h
+                for i in range(n):
+                    for c in range(2):
+                        QS[i, c] = QS[i, c] + 2 * V[i, c]
+                        VS[i, c] = VS[i, c] + 2 * Acc[i, c]
+                        X[i, c] = qe[i, c] + cs * V[i, c]
+                        V[i, c] = ve[i, c] + cs * Acc[i, c]  # k3x, k4x
             _stage(X, V, Acc, *args)  # k4v
             for i in range(n):
                 for c in range(2):

@@ -15,7 +15,6 @@ from . import _fast
 from .sets import edge_cross, segment_param  # the polygon primitives (one implementation)
 
 ENABLED = _fast.ENABLED
-PARALLEL_MIN_AGENTS = _fast.PARALLEL_MIN_AGENTS
 SORT_INSERTION_MAX_N = 64  # sensed slots: insertion sort up to this many agents, merge sort above
 
 

@@ -543,10 +543,11 @@ class BatchCore:
         # per agent, the smallest swept pair distance over the control period (only with r)
         min_d = np.full(q.shape[:-1], np.inf) if self.r is not None else self._no_ccd
         fp = self.core._fast  # the arm's compiled plan (None: other models or sets)
-        if fast and fp is not None:  # every substep (and its CCD) in one compiled call
+        arm = fast and fp is not None
+        if arm:  # every substep (and its CCD) in one compiled call
             q_new, qd_new = np.empty_like(q), np.empty_like(qd)
-            big = q.shape[0] * self.n >= fe.PARALLEL_MIN_AGENTS and q.shape[0] > 1
-            (fe.hold_steps_parallel if big else fe.hold_steps_serial)(
+            threaded = _fast.threaded(q.shape[0], self.n)
+            (fe.hold_steps_parallel if threaded else fe.hold_steps_serial)(
                 np.ascontiguousarray(q), np.ascontiguousarray(qd), tau, h, self.substeps,
                 fp.theta, self.r is not None, q_new, qd_new, min_d,
             )  # fmt: skip
@@ -577,7 +578,7 @@ class BatchCore:
         self.t += self.dt
         self.steps += 1
         A_new = self.adjacency()
-        if fast and fp is not None and self._x0_rings is not None:
+        if arm and self._x0_rings is not None:
             # offsets, observations, X0 distances and reward rows in one compiled call
             E, n, L = self.num_envs, self.n, self.layout
             obs = np.empty((E, n, L.size), dtype=np.float32)
@@ -590,7 +591,7 @@ class BatchCore:
                 *self._x0_rings, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
                 obs, off, d0, buf, n_col, success,
             )  # fmt: skip
-            reward, info = self._reward_info(buf, d0, n_col, success, min_d)
+            reward, info = self._reward_info(buf, n_col, success, min_d)
         else:
             off = self.offset(q)
             obs = self.observe(A_new, off=off)
@@ -640,24 +641,21 @@ class BatchCore:
                 q, self.qd, off, a, A, d0, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
                 buf, n_col, success,
             )  # fmt: skip
-            return self._reward_info(buf, d0, n_col, success, min_d_env)
-        else:
-            own = np.sqrt(np.einsum("...m,...m->...", off, off))
-            rel = ctl.pair_offsets(q)
-            dist = np.sqrt(np.einsum("eijm,eijm->eij", rel, rel))
-            mask = A > 0
-            deg = mask.sum(-1)
-            nbr = np.where(deg > 0, (dist * mask).sum(-1) / np.maximum(deg, 1), 0.0)
-            dist_off = np.where(self._eye, np.inf, dist)
-            min_pair_i = dist_off.min(-1)
-            n_col = (dist_off < self.r).sum(-1) if self.r is not None else np.zeros_like(deg)
-            effort = np.einsum("...m,...m->...", a, a)
-            success = self.at_target(d0, dist.max(-1))
-            *terms, r = fe.reward_terms(d0, own, nbr, effort, n_col, success, self.dt, eps5, wv)
-            speed = mt.speeds(self.qd)
-        return self._reward_info(
-            (*terms, r, d0, own, min_pair_i, speed), d0, n_col, success, min_d_env
-        )
+            return self._reward_info(buf, n_col, success, min_d_env)
+        own = np.sqrt(np.einsum("...m,...m->...", off, off))
+        rel = ctl.pair_offsets(q)
+        dist = np.sqrt(np.einsum("eijm,eijm->eij", rel, rel))
+        mask = A > 0
+        deg = mask.sum(-1)
+        nbr = np.where(deg > 0, (dist * mask).sum(-1) / np.maximum(deg, 1), 0.0)
+        dist_off = np.where(self._eye, np.inf, dist)
+        min_pair_i = dist_off.min(-1)
+        n_col = (dist_off < self.r).sum(-1) if self.r is not None else np.zeros_like(deg)
+        effort = np.einsum("...m,...m->...", a, a)
+        success = self.at_target(d0, dist.max(-1))
+        *terms, r = fe.reward_terms(d0, own, nbr, effort, n_col, success, self.dt, eps5, wv)
+        rows = (*terms, r, d0, own, min_pair_i, mt.speeds(self.qd))
+        return self._reward_info(rows, n_col, success, min_d_env)
 
     def _reward_consts(self) -> tuple[np.ndarray, float, float]:
         """The kernel's reward constants: weights as an array (cached per frozen
@@ -672,12 +670,12 @@ class BatchCore:
         shape = self.q.shape[:-1]
         return np.empty((12,) + shape), np.empty(shape, np.int64), np.empty(shape, bool)
 
-    def _reward_info(self, rows, d0, n_col, success, min_d_env):
+    def _reward_info(self, rows, n_col, success, min_d_env):
         """``(reward, info)`` from the per-agent rows (the seven terms, the reward before
         ``global_mix``, d0, own-set distance, nearest other agent, speed: ``fe.reward``'s
         layout) and the collision count."""
         rows = list(rows)  # of a (12, E, n) buffer: 12 views at once
-        terms, r, own, min_pair_i, speed = rows[:7], rows[7], rows[9], rows[10], rows[11]
+        terms, r, d0, own, min_pair_i, speed = rows[:7], rows[7], *rows[8:]
         w = self.reward_w
         swept = np.asarray(min_d_env, dtype=np.float64)
         if self.r is not None:

@@ -82,15 +82,13 @@ class SetAggregationEnv(ParallelEnv):
             raise ValueError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
-        live = self.agents
         m = self.batch.m
-        if len(live) == self.batch.n and actions.keys() == self._index.keys():
-            # fast path (every agent live, one action each): numeric (n, m) rows, finite
+        if actions.keys() == self._index.keys():  # one action per agent (all live while stepping)
             try:
-                x = np.array([actions[a] for a in live])
+                x = np.array([actions[a] for a in self.agents])
             except (TypeError, ValueError):
                 x = None
-            if x is not None and x.dtype.kind in "biuf" and x.shape == (len(live), m):
+            if x is not None and x.dtype.kind in "biuf" and x.shape == (self.batch.n, m):
                 x = x.astype(np.float64)
                 if np.isfinite(x).all():
                     return x[None]
@@ -100,19 +98,6 @@ class SetAggregationEnv(ParallelEnv):
                 f"actions for unknown or finished agents {extra}; live agents are {self.agents}"
             )
         arr = np.zeros((1, self.batch.n, m))
-        if len(actions) == len(live):  # fast path: every action a numeric (m,) array, finite
-            try:
-                x = np.array([actions[a] for a in live])
-            except (KeyError, TypeError, ValueError):
-                x = None
-            if (
-                x is not None
-                and x.dtype.kind in "biuf"
-                and x.shape == (len(live), m)
-                and np.isfinite(x).all()
-            ):
-                arr[0, [self._index[a] for a in live]] = x
-                return arr
         for a, i in self._items():  # boundary only: dict -> array; names the bad agent
             if a not in actions:
                 raise ValueError(f"missing action for agent {a!r}")

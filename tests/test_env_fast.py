@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from setagg_env import _fast
 from setagg_env import _fast_env as fe
 from setagg_env import sets as st
 from setagg_env.batch import BatchCore, segment_min_pair_distance
@@ -107,7 +108,7 @@ def test_fresh_arrays_per_step() -> None:
 def test_fused_substeps_threaded_batch_equals_numpy() -> None:
     """BatchCore.step's one-call substeps + CCD, split across threads (E·n ≥ PARALLEL_MIN_AGENTS),
     equal the numpy substep loop (to rounding: the fused loop uses the vectorised sincos)."""
-    E = -(-fe.PARALLEL_MIN_AGENTS // 16)
+    E = -(-_fast.PARALLEL_MIN_AGENTS // 16)
     fast, plain = _pair("collision-complete", {"randomize": {"q0_range": 6.0}}, E=E)
     rng = np.random.default_rng(4)
     for _ in range(3):
