@@ -23,9 +23,21 @@ from typing import Any
 import numpy as np
 
 from setagg_env import metrics as mt
+from setagg_env.actions import context_from_core, make_action_map
 from setagg_env.batch import BatchCore, EnvConfig
+from setagg_env.formatting import fmt, json_clean
+from setagg_env.options import parse_options
 
-from .policies import ExpertPolicy, Policy, RandomPolicy, SB3Policy, ZeroPolicy
+from .policies import (
+    ExpertPolicy,
+    Policy,
+    RandomPolicy,
+    SB3Policy,
+    ZeroPolicy,
+    expert_from_params,
+    model_config,
+    parse_policy_spec,
+)
 
 #: Disjoint seed ranges: training episodes, validation (checkpoint selection), test (reported).
 SEED_SPLITS = {"train": 0, "validation": 1_000_000, "test": 2_000_000}
@@ -76,9 +88,57 @@ class EpisodeBatch:
         }
 
 
+def _native_action() -> bool:
+    """Whether the env core applies the ``action=`` option itself (the action pipeline)."""
+    from dataclasses import fields
+
+    return "action" in {f.name for f in fields(EnvConfig)}
+
+
+def make_core(env_options: dict[str, Any], num_envs: int = 1) -> BatchCore:
+    """A :class:`BatchCore` for ``env_options`` whose ``action_map`` is the ``action=`` option's
+    (built here, and applied by :func:`step_core`, where the core does not take the option)."""
+    opts = dict(env_options)
+    if _native_action():
+        return BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
+    spec = opts.pop("action", None)
+    b = BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
+    b.action_map = make_action_map(spec, b.scenario)
+    return b
+
+
+def step_core(b: BatchCore, action: np.ndarray):
+    """``b.step`` with the policy's output mapped to torque by ``b.action_map`` (proposal →
+    clip → held for ``dt``); ``info["tau"]`` is the applied torque."""
+    amap = getattr(b, "action_map", None)
+    if _native_action() or amap is None or amap.is_torque:
+        out = b.step(action)
+        info = out[-1]
+        if "tau" not in info:
+            info["tau"] = b.tau_max * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return out
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != b.q.shape or not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be a finite array of shape {b.q.shape}, got {a.shape}")
+    prop = amap.torque(a, context_from_core(b)) / b.tau_max
+    out = b.step(prop)
+    out[-1]["tau"] = b.tau_max * np.clip(prop, -1.0, 1.0)
+    return out
+
+
+def policy_env_options(policy: Policy, env_options: dict[str, Any]) -> dict[str, Any]:
+    """The env options a policy runs under: its own ``env_action`` (analytic laws act in the
+    torque space, a learned model in the space it was trained in) over ``env_options``."""
+    act = getattr(policy, "env_action", None)
+    if act is None:
+        return env_options
+    return {**env_options, "action": act}
+
+
 def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) -> EpisodeBatch:
-    """Roll ``policy`` out on one env per seed, all at once; each episode runs to its horizon."""
-    b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+    """Roll ``policy`` out on one env per seed, all at once; each episode runs to its horizon.
+    Energy is ``Σ_t Σ_i ‖τ_i‖² dt`` of the applied (clipped) torque."""
+    b = make_core(policy_env_options(policy, env_options), num_envs=len(seeds))
     b.reset(seeds=list(seeds))
     policy.reset(seeds[0])
     E = b.num_envs
@@ -99,10 +159,9 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     while alive.any():
         act = policy.act_batch(obs)
         act = np.where(alive[:, None, None], act, 0.0)
-        obs, rew, term, trunc, info = b.step(act)
+        obs, rew, term, trunc, info = step_core(b, act)
         steps += 1
-        a = np.clip(act, -1, 1)
-        energy += np.where(alive, ((b.tau_max * a) ** 2).sum((-1, -2)), 0.0) * b.dt
+        energy += np.where(alive, (info["tau"] ** 2).sum((-1, -2)), 0.0) * b.dt
         ret += np.where(alive, rew.mean(-1), 0.0)
         col = info["collided"].any(-1) & alive
         collisions += col
@@ -139,62 +198,156 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
 
 # ---------------------------------------------------------------------------------- policies
 
+K_GRID = (0.5, 1.0, 2.0, 3.0, 5.0)
+GAIN_GRID = (1.0, 2.0, 4.0, 8.0)
+
+
+def front_laws(env_options: dict[str, Any]) -> list[str]:
+    """The laws applicable to a scenario: control3 where the scenario's law avoids collisions,
+    else control1 and control2 (the arm's model-free and model-based laws)."""
+    b = make_core({**env_options, "action": "torque"}, 1)
+    if b.law is not None and b.law.avoids_collisions:
+        return [b.law.name]
+    return ["control1", "control2"]
+
+
+def _rank_key(s: dict[str, float]) -> tuple[float, float]:
+    t = s["time_to_eps_mean"]
+    return (s["success_rate"], -(t if np.isfinite(t) else 1e9))
+
+
+def analytic_front(
+    env_options: dict[str, Any],
+    seeds: list[int],
+    laws: list[str] | None = None,
+    k_grid=K_GRID,
+    gain_grid=GAIN_GRID,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Every applicable law over ``k × position_gain`` on the same ``seeds`` (torque action
+    space): rows ``{"law", "k", "position_gain", "spec", **summary}``."""
+    env = make_core({**env_options, "action": "torque"}, 1)
+    rows = []
+    for law in laws or front_laws(env_options):
+        for k in k_grid:
+            for g in gain_grid:
+                pol = expert_from_params(env, {"law": law, "k": k, "position_gain": g})
+                pol.env_action = "torque"
+                s = run_episodes(pol, seeds, env_options).summary()
+                rows.append({"law": law, "k": k, "position_gain": g, "spec": pol.label(), **s})
+                if progress:
+                    print(
+                        f"  {pol.label():45s} success {s['success_rate']:.2f}  time to eps "
+                        f"{fmt(s['time_to_eps_mean'])} s  energy {fmt(s['energy_mean'])}",
+                        flush=True,
+                    )
+    return rows
+
+
+def pareto(rows: list[dict[str, Any]], min_success: float = 0.0) -> list[dict[str, Any]]:
+    """The rows with success ≥ ``min_success`` that no other such row beats in both time to ε
+    and energy (the front), sorted by energy."""
+    ok = [
+        r for r in rows if r["success_rate"] >= min_success and np.isfinite(r["time_to_eps_mean"])
+    ]
+    front = [
+        r
+        for r in ok
+        if not any(
+            o["time_to_eps_mean"] <= r["time_to_eps_mean"]
+            and o["energy_mean"] <= r["energy_mean"]
+            and (o["time_to_eps_mean"], o["energy_mean"])
+            != (r["time_to_eps_mean"], r["energy_mean"])
+            for o in ok
+        )
+    ]
+    return sorted(front, key=lambda r: r["energy_mean"])
+
+
+def beats_front(
+    s: dict[str, float], rows: list[dict[str, Any]], margin: float = 1.2
+) -> dict[str, Any]:
+    """The target test: every grid row with success ≥ the policy's is ≥ ``margin``× slower to ε
+    or uses ≥ ``margin``× its energy. Returns ``{"beats", "worst", "factor"}``: ``factor`` is the
+    largest margin the policy achieves against every such row (≥ ``margin`` means it beats
+    the front), ``worst`` the row that limits it."""
+    t, e = s["time_to_eps_mean"], s["energy_mean"]
+    rivals = [
+        r
+        for r in rows
+        if r["success_rate"] >= s["success_rate"] and np.isfinite(r["time_to_eps_mean"])
+    ]
+    if not np.isfinite(t) or s["success_rate"] == 0:
+        return {"beats": False, "factor": 0.0, "worst": None, "rivals": len(rivals)}
+    worst, factor = None, float("inf")
+    for r in rivals:
+        f = max(r["time_to_eps_mean"] / t, r["energy_mean"] / e)
+        if f < factor:
+            worst, factor = r, f
+    return {
+        "beats": bool(factor >= margin),
+        "factor": factor,
+        "worst": worst,
+        "rivals": len(rivals),
+    }
+
 
 def tune_expert(
     env_options: dict[str, Any],
     seeds: list[int],
-    k_grid=(0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
-    gain_grid=(0.5, 1.0, 1.5, 2.0, 3.0, 4.0),
+    validation_seeds: list[int] | None = None,
+    laws: list[str] | None = None,
+    k_grid=K_GRID,
+    gain_grid=GAIN_GRID,
 ) -> tuple[ExpertPolicy, dict[str, Any]]:
-    """The honest opponent: the scenario's law with its damping ``k`` and one common gain on
-    the position terms picked by grid search on training ``seeds`` under the same torque bound.
-    Ranked by success rate, then time to ε."""
-    from dataclasses import replace
-
-    env = _BatchHolder(env_options)
-    best, best_key, table = None, None, []
-    for k in k_grid:
-        for g in gain_grid:
-            pol = ExpertPolicy(env, law=replace(env.batch.law, k=k), position_gain=g)
-            s = run_episodes(pol, seeds, env_options).summary()
-            t = s["time_to_eps_mean"]
-            key = (s["success_rate"], -(t if np.isfinite(t) else 1e9))
-            table.append({"k": k, "position_gain": g, **s})
-            if best_key is None or key > best_key:
-                best, best_key = pol, key
-    assert best is not None
-    best.name = "tuned-expert"
-    return best, {"k": best.law.k, "position_gain": best.position_gain, "grid": table}
-
-
-class _BatchHolder:
-    def __init__(self, env_options: dict[str, Any]) -> None:
-        self.batch = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
+    """The honest opponent: the best point of the analytic front (every applicable law over
+    ``k × position_gain``, same torque bound) on training ``seeds``, ranked by success rate,
+    then time to ε; its validation-seed summary is reported beside it."""
+    rows = analytic_front(env_options, seeds, laws, k_grid, gain_grid)
+    best = max(rows, key=_rank_key)
+    env = make_core({**env_options, "action": "torque"}, 1)
+    pol = expert_from_params(env, {k: best[k] for k in ("law", "k", "position_gain")})
+    pol.env_action = "torque"
+    pol.name = "tuned-expert"
+    info: dict[str, Any] = {k: best[k] for k in ("law", "k", "position_gain", "spec")}
+    info["train"] = {k: v for k, v in best.items() if k not in info}
+    if validation_seeds:
+        info["validation"] = run_episodes(pol, validation_seeds, env_options).summary()
+    info["grid"] = rows
+    return pol, info
 
 
 def make_policy(
     spec: str, env_options: dict[str, Any], tune_seeds: list[int] | None = None
 ) -> Policy:
-    """``expert``, ``tuned-expert``, ``zero``, ``random``, a ``.zip`` SB3 model (``residual:PATH``
-    for a residual one) or an RLlib checkpoint directory."""
-    holder = _BatchHolder(env_options)
-    if spec == "expert":
-        return ExpertPolicy(holder)
+    """A policy from its spec: ``expert`` (optionally ``expert:law=control2,k=2,position_gain=4``,
+    any law with any gains), ``tuned-expert``, ``zero``, ``random``, an SB3 model (``.zip`` or a
+    model folder with ``vecnormalize.pkl`` and ``config.yaml``) or an RLlib checkpoint folder.
+    Analytic policies act in the torque space; a model in the action space of its config."""
+    name, params = parse_policy_spec(spec)
+    holder = make_core({**env_options, "action": "torque"}, 1)
+    if name == "expert":
+        pol = expert_from_params(holder, params)
+        pol.name = pol.label() if params else "expert"
+        pol.env_action = "torque"
+        return pol
+    if params:
+        raise ValueError(f"policy {name!r} takes no parameters (only expert:key=value,...)")
     if spec == "tuned-expert":
-        return tune_expert(env_options, tune_seeds or split_seeds("train", 20))[0]
+        seeds = tune_seeds or split_seeds("train", 20)
+        return tune_expert(env_options, seeds)[0]
     if spec == "zero":
         return ZeroPolicy(holder)
     if spec == "random":
         return RandomPolicy(holder, seed=0)
-    residual = spec.startswith("residual:")
-    path = spec.split(":", 1)[1] if residual else spec
-    p = Path(path)
-    if p.suffix == ".zip" and p.is_file():
-        cfg = p.with_name("config.json")
-        if cfg.is_file() and json.loads(cfg.read_text()).get("residual"):
-            residual = True
-        pol = SB3Policy(str(p), env=holder, residual=residual)
-        pol.name = ("residual:" if residual else "") + p.parent.name + "/" + p.stem
+    p = Path(spec)
+    if (p.suffix == ".zip" and p.is_file()) or (
+        p.is_dir() and ((p / "model.zip").is_file() or (p / "best_model.zip").is_file())
+    ):
+        pol = SB3Policy(str(p))
+        cfg = model_config(p) or {}
+        pol.env_action = (cfg.get("env") or {}).get("action", env_options.get("action"))
+        pol.name = p.name if p.is_dir() else p.parent.name + "/" + p.stem
         return pol
     if p.is_dir():
         from .rllib_policy import is_rllib_checkpoint
@@ -211,8 +364,8 @@ def make_policy(
             pol.name = "rllib:" + (p.parent.name if p.name == "checkpoint" else p.name)
             return pol
     raise ValueError(
-        f"policy must be expert, tuned-expert, zero, random, a .zip SB3 model or an RLlib "
-        f"checkpoint directory, got {spec!r}"
+        "policy must be expert (or expert:law=L,k=K,position_gain=G), tuned-expert, zero, "
+        f"random, an SB3 .zip or model folder, or an RLlib checkpoint directory, got {spec!r}"
     )
 
 
@@ -240,7 +393,7 @@ def write_table(results: dict[str, dict[str, float]], out: Path, header: str) ->
         "|---" * (len(COLUMNS) + 1) + "|",
     ]
     for name, s in results.items():
-        lines.append(f"| {name} | " + " | ".join(_fmt(s[k]) for k, _ in COLUMNS) + " |")
+        lines.append(f"| {name} | " + " | ".join(fmt(s[k]) for k, _ in COLUMNS) + " |")
     md = "\n".join(lines) + "\n"
     (out / "results.md").write_text(md)
     with open(out / "results.csv", "w", newline="") as f:
@@ -248,26 +401,8 @@ def write_table(results: dict[str, dict[str, float]], out: Path, header: str) ->
         w.writerow(["policy", *[k for k, _ in COLUMNS]])
         for name, s in results.items():
             w.writerow([name, *[s[k] for k, _ in COLUMNS]])
-    (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
+    (out / "results.json").write_text(json.dumps(json_clean(results), indent=2))
     return md
-
-
-def _fmt(v: float) -> str:
-    if v is None or not np.isfinite(v):
-        return "–"
-    return f"{v:.3g}"
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def plot_results(
@@ -304,7 +439,7 @@ def plot_results(
     fig.savefig(p1, dpi=110)
     plt.close(fig)
 
-    b = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
+    b = make_core(env_options, 1)
     x0 = b.x0
     fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 4.2), squeeze=False)
     for ax, nm in zip(axes[0], names):
@@ -362,7 +497,7 @@ def evaluate(
             results[name]["k"] = pol.law.k
             results[name]["position_gain"] = pol.position_gain
     if out is not None:
-        b = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
+        b = make_core(env_options, 1)
         header = (
             f"Scenario `{b.scenario.name}`, {episodes} {split} episodes (seeds {seeds[0]}…{seeds[-1]}), "
             f"eps = {b.eps}, tau_max = {b.tau_max}, dt = {b.dt}, horizon = {b.max_cycles * b.dt:g} s, "
@@ -372,18 +507,6 @@ def evaluate(
         plot_results(results, batches, env_options, out)
         print(md)
     return results
-
-
-def _parse_options(items: list[str]) -> dict[str, Any]:
-    import yaml
-
-    out: dict[str, Any] = {}
-    for it in items:
-        if "=" not in it:
-            raise ValueError(f"--option must be key=value, got {it!r}")
-        k, v = it.split("=", 1)
-        out[k] = yaml.safe_load(v)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -430,8 +553,8 @@ def main(argv: list[str] | None = None) -> int:
         env_options["scenario"] = args.scenario or env_options.get("scenario", "fixed")
         if args.randomize:
             env_options.setdefault("randomize", True)
-        env_options.update(_parse_options(args.option))
-        EnvConfig.from_options(**env_options)
+        env_options.update(parse_options(args.option))
+        make_core(env_options, 1)  # validate the options (action= included) up front
         evaluate(
             args.policy or ["expert", "zero", "random"],
             env_options,

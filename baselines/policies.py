@@ -7,12 +7,14 @@ where each row is one agent's observation — a row's action depends on that row
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from setagg_env import control as ctl
+from setagg_env._validate import positive
 
 
 def _unwrap(env: Any) -> Any:
@@ -53,45 +55,96 @@ class Policy:
     __call__ = act
 
 
+def action_map_of(env: Any) -> Any:
+    """The env's action map (``BatchCore.action_map``; the torque map where the core has none)."""
+    from setagg_env.actions import TorqueMap
+
+    b = _unwrap(env).batch
+    return getattr(b, "action_map", None) or TorqueMap()
+
+
 class ExpertPolicy(Policy):
     """The paper's law (control1, control2 or control3) from each agent's observation alone.
 
-    ``law=None`` takes the scenario's law; ``law`` may be a :class:`~setagg_env.control.Law` or a
-    name (``"control1"``…; then with the scenario law's gains where it has them).
-    ``position_gain`` scales the set and consensus terms (the tuned expert's second gain)."""
+    ``law=None`` takes the scenario's law; ``law`` may be a :class:`~setagg_env.control.Law`, a
+    name (``"control1"``…; the scenario's own law keeps its gains) or a dict
+    (``{"type": "control2", "k": 2}``); ``k`` overrides the law's damping and ``position_gain``
+    scales its set and consensus terms (the tuned expert's second gain).
+
+    Actions follow the env's action map (``env.unwrapped.batch.action_map``, or ``action_map=``):
+    in the torque space the **raw** proposal ``τ/τ_max``, unclipped (the env clips and flags it);
+    in a ``"gains"`` or ``"residual"`` space whose base law is this expert, 0; in a residual space
+    with another base law, the correction that gives this law's torque."""
 
     name = "expert"
 
     def __init__(
-        self, env: Any, law: ctl.Law | str | None = None, position_gain: float = 1.0
+        self,
+        env: Any,
+        law: ctl.Law | str | dict | None = None,
+        position_gain: float = 1.0,
+        k: float | None = None,
+        action_map: Any = None,
     ) -> None:
+        from dataclasses import replace
+
         b = _unwrap(env).batch
         if law is None:
             law = b.law
-        elif isinstance(law, str):
-            law = ctl.law_from_dict(law) if law != getattr(b.law, "name", None) else b.law
+        elif isinstance(law, str) and law == getattr(b.law, "name", None):
+            law = b.law
+        elif isinstance(law, str | dict):
+            law = ctl.law_from_dict(law)
         if law is None:
             raise ValueError("the scenario has no law: pass law=")
+        if k is not None:
+            law = replace(law, k=float(k))
         if law.avoids_collisions and b.layout.S == 0:
             raise ValueError(
                 f"{law.name} needs sensed slots: build the env with sensed_slots > 0 and a sensing_radius"
             )
         self.law = law
         self.position_gain = float(position_gain)
+        positive("position_gain", self.position_gain)
         self.layout = b.layout
         self.tau_max = b.tau_max
         self.model = b.model
+        self.action_map = action_map if action_map is not None else action_map_of(env)
+        self._zero = self._is_base_of(self.action_map)
+        if not self.action_map.is_torque and not self._zero and self.action_map.name != "residual":
+            raise ValueError(
+                f"the expert ({self.label()}) is not expressible in this env's "
+                f"{self.action_map.name!r} action space (its base law is "
+                f"{self.action_map.law.name} k={self.action_map.k:g}, "
+                f"position_gain={self.action_map.position_gain:g}): evaluate it with action=torque"
+            )
 
-    def tau_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Torque ``(..., m)`` of the law from observations ``(..., d)``."""
+    def label(self) -> str:
+        """``expert:law=control2,k=2,position_gain=4`` (the spec that rebuilds it)."""
+        return f"expert:law={self.law.name},k={self.law.k:g},position_gain={self.position_gain:g}"
+
+    def _is_base_of(self, amap: Any) -> bool:
+        law = getattr(amap, "law", None)
+        return (
+            law is not None
+            and type(law) is type(self.law)
+            and {**law.to_dict(), "k": 0} == {**self.law.to_dict(), "k": 0}
+            and amap.k == self.law.k
+            and amap.position_gain == self.position_gain
+        )
+
+    def tau_batch(self, obs: np.ndarray, law: ctl.Law | None = None, position_gain=None):
+        """Torque ``(..., m)`` of the law (default this expert's) from observations ``(..., d)``;
+        the position gain scales the offset and the neighbour weights (SPEC §4's terms)."""
+        law = self.law if law is None else law
+        g = self.position_gain if position_gain is None else position_gain
         f = self.layout.decode(obs)
         M = Cqd = None
-        if self.law.needs_model:
+        if law.needs_model:
             model = self.model.from_params(f["params"])
             M, Cqd = model.M(f["q"]), model.Cqd(f["q"], f["qd"])
-        g = self.position_gain
         w = np.where(f["nbr_mask"], f["nbr_weight"], 0.0) * g
-        return self.law.local(
+        return law.local(
             f["qd"],
             g * f["offset"],
             f["nbr_rel"],
@@ -103,7 +156,68 @@ class ExpertPolicy(Policy):
         )
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip(self.tau_batch(obs) / self.tau_max, -1.0, 1.0).astype(np.float32)
+        amap = self.action_map
+        if self._zero:
+            return np.zeros(np.shape(obs)[:-1] + (self.layout.m,), dtype=np.float32)
+        tau = self.tau_batch(obs)
+        if amap.is_torque:
+            return (tau / self.tau_max).astype(np.float32)
+        base = self.tau_batch(obs, amap.law, amap.position_gain)  # residual on another law
+        if amap.law.k != amap.k:
+            from dataclasses import replace
+
+            base = self.tau_batch(obs, replace(amap.law, k=amap.k), amap.position_gain)
+        return ((tau - base) / (amap.scale * self.tau_max)).astype(np.float32)
+
+
+def parse_policy_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"expert:law=control2,k=2,position_gain=4"`` -> ``("expert", {"law": "control2", "k": 2,
+    "position_gain": 4})``; values are read by :func:`setagg_env.options.parse_value` (YAML).
+    A spec without ``key=value`` parameters after the colon (``residual:PATH``) is returned as
+    ``(spec, {})``."""
+    from setagg_env.options import parse_value
+
+    name, sep, rest = spec.partition(":")
+    if not sep or "=" not in rest:
+        return spec, {}
+    params: dict[str, Any] = {}
+    for item in rest.split(","):
+        key, eq, raw = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ValueError(f"policy {spec!r}: parameters are key=value separated by commas")
+        params[key] = parse_value(raw.strip(), name=f"policy {name}.{key}")
+    return name, params
+
+
+EXPERT_KEYS = ("law", "k", "position_gain")
+
+
+def expert_from_params(env: Any, params: dict[str, Any], action_map: Any = None) -> ExpertPolicy:
+    """An :class:`ExpertPolicy` from a spec's parameters: ``law``, ``k``, ``position_gain``, and
+    any other gain of the law (``R``, ``r`` for control3)."""
+    p = dict(params)
+    law = p.pop("law", None)
+    k = p.pop("k", None)
+    g = p.pop("position_gain", 1.0)
+    for key, v in (("k", k), ("position_gain", g)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or v <= 0):
+            raise ValueError(f"policy expert: {key} must be a positive number, got {v!r}")
+    if p:
+        if law is None:
+            law = getattr(_unwrap(env).batch.law, "name", None)
+        base = ctl.law_from_dict(law).to_dict() if isinstance(law, str) else dict(law or {})
+        unknown = sorted(set(p) - set(base))
+        if unknown:
+            raise ValueError(
+                f"policy expert: unknown parameter(s) {unknown}; valid: "
+                f"{sorted(set(EXPERT_KEYS) | set(base) - {'type'})}"
+            )
+        law = {**base, **p}
+    try:
+        return ExpertPolicy(env, law=law, k=k, position_gain=g, action_map=action_map)
+    except TypeError as exc:
+        raise ValueError(f"policy expert: {exc}") from None
 
 
 class ZeroPolicy(Policy):
@@ -137,45 +251,90 @@ class RandomPolicy(Policy):
 
 
 class SB3Policy(Policy):
-    """A stable-baselines3 model (``.zip``) acting deterministically on each agent's row;
-    ``residual=True`` adds its output to the expert's action (labelled residual)."""
+    """A stable-baselines3 model acting (deterministically by default: the mean action, i.e. the
+    expected gains in a ``"gains"`` space) on each agent's row. ``model`` is a model object, a
+    ``.zip`` or a model folder (``model.zip`` or ``best_model.zip``, ``vecnormalize.pkl``,
+    ``config.yaml``); ``normalizer`` (a ``VecNormalize`` or its path; default the
+    ``vecnormalize.pkl`` beside the model) normalizes the observations as in training. Its
+    actions mean what the env's action map (the model's training ``env.action``) says."""
 
     name = "sb3"
 
     def __init__(
-        self, model: Any, env: Any = None, residual: bool = False, deterministic: bool = True
+        self,
+        model: Any,
+        env: Any = None,
+        deterministic: bool = True,
+        normalizer: Any = None,
     ) -> None:
-        if isinstance(model, str):
-            model = load_sb3(model)
+        path = None
+        if isinstance(model, str | Path):
+            path = model_file(model)
+            model = load_sb3(str(path))
         self.model = model
         self.deterministic = deterministic
-        self.residual = residual
-        self.expert = ExpertPolicy(env) if residual else None
-        if residual and env is None:
-            raise ValueError("residual=True needs env= to build the expert")
+        if normalizer is None and path is not None:
+            pkl = path.with_name("vecnormalize.pkl")
+            normalizer = pkl if pkl.is_file() else None
+        if isinstance(normalizer, str | Path):
+            normalizer = load_normalizer(normalizer)
+        self.normalizer = normalizer
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
         flat = o.reshape(-1, o.shape[-1])
+        if self.normalizer is not None:
+            flat = self.normalizer.normalize_obs(flat).astype(np.float32)
         a, _ = self.model.predict(flat, deterministic=self.deterministic)
         a = np.asarray(a, dtype=np.float32).reshape(o.shape[:-1] + (-1,))
-        if self.expert is not None:
-            a = a + self.expert.act_batch(o)
         return np.clip(a, -1.0, 1.0)
 
 
-def load_sb3(path: str) -> Any:
-    """Load an SB3 model, trying PPO then SAC (or the algo named in a sidecar ``config.json``)."""
-    import json
-    from pathlib import Path
+def model_file(path: str | Path) -> Path:
+    """The ``.zip`` of a model path: the file itself, or ``model.zip`` / ``best_model.zip`` in a
+    model folder."""
+    p = Path(path)
+    if p.is_dir():
+        for name in ("model.zip", "best_model.zip"):
+            if (p / name).is_file():
+                return p / name
+        raise ValueError(f"model folder {str(p)!r} has no model.zip or best_model.zip")
+    if not p.is_file():
+        raise ValueError(f"no such model file: {str(p)!r}")
+    return p
 
+
+def model_config(path: str | Path) -> dict[str, Any] | None:
+    """The training config saved with a model (``config.yaml`` or ``config.json`` beside it)."""
+    import json
+
+    from setagg_env.options import load_yaml_file
+
+    f = model_file(path)
+    for name in ("config.yaml", "config.json"):
+        c = f.with_name(name)
+        if c.is_file():
+            return json.loads(c.read_text()) if name.endswith(".json") else load_yaml_file(c)
+    return None
+
+
+def load_normalizer(path: str | Path) -> Any:
+    """A saved ``VecNormalize`` (its statistics; no env attached): ``normalize_obs`` works."""
+    import pickle
+
+    with open(path, "rb") as f:
+        vn = pickle.load(f)  # noqa: S301 - our own training output
+    vn.training = False
+    return vn
+
+
+def load_sb3(path: str) -> Any:
+    """Load an SB3 model (a ``.zip`` or a model folder), PPO or SAC as its config says."""
     from stable_baselines3 import PPO, SAC
 
-    p = Path(path)
-    cfg = p.with_name("config.json")
-    algo = None
-    if cfg.is_file():
-        algo = json.loads(cfg.read_text()).get("algo")
+    p = model_file(path)
+    cfg = model_config(p) or {}
+    algo = cfg.get("algo")
     for cls in [SAC, PPO] if algo == "sac" else [PPO, SAC]:
         try:
             return cls.load(str(p), device="cpu")
@@ -184,4 +343,17 @@ def load_sb3(path: str) -> Any:
     raise ValueError(f"could not load an SB3 PPO or SAC model from {path!r}")
 
 
-__all__ = ["ExpertPolicy", "Policy", "RandomPolicy", "SB3Policy", "ZeroPolicy", "load_sb3"]
+__all__ = [
+    "ExpertPolicy",
+    "Policy",
+    "RandomPolicy",
+    "SB3Policy",
+    "ZeroPolicy",
+    "action_map_of",
+    "expert_from_params",
+    "load_normalizer",
+    "load_sb3",
+    "model_config",
+    "model_file",
+    "parse_policy_spec",
+]

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from . import control as ctl
+
 
 @dataclass(frozen=True)
 class ActionContext:
@@ -43,6 +45,10 @@ class ActionMap:
     def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
         raise NotImplementedError
 
+    def describe(self) -> dict[str, Any]:
+        """The ``action=`` option that rebuilds this map."""
+        return {"type": self.name}
+
 
 class TorqueMap(ActionMap):
     """``"torque"`` (the default): ``τ = τ_max · a``."""
@@ -54,21 +60,207 @@ class TorqueMap(ActionMap):
         return ctx.tau_max * a
 
 
+class _LawMap(ActionMap):
+    """Shared by the maps built on an analytic law: the law's torque from a context."""
+
+    law: ctl.Law
+
+    def _terms(self, ctx: ActionContext) -> tuple[Any, Any, Any, Any]:
+        """Disagreement, avoidance, ``M`` and ``C q̇`` of every agent (the law's terms, SPEC §4);
+        each agent's terms use only its own state and its neighbours' (sensed agents')."""
+        law = self.law
+        disagree = ctl.disagreement(ctx.q, ctx.A)
+        avoid = law.avoid_full(ctx.q) if law.avoids_collisions else None
+        M = Cqd = None
+        if law.needs_model:
+            M, Cqd = ctx.model.M(ctx.q), ctx.model.Cqd(ctx.q, ctx.qd)
+        return disagree, avoid, M, Cqd
+
+    def law_torque(self, ctx: ActionContext, k: Any = None, position_gain: Any = None):
+        """The base law's torque ``(E, n, m)`` with gains ``k``, ``position_gain`` (scalars or
+        ``(E, n, 1)``; default the map's base gains)."""
+        k = self.k if k is None else k
+        g = self.position_gain if position_gain is None else position_gain
+        disagree, avoid, M, Cqd = self._terms(ctx)
+        return self.law.from_terms_gains(k, g, ctx.qd, ctx.offset, disagree, avoid, M, Cqd)
+
+
+class GainsMap(_LawMap):
+    """``"gains"``: each agent's action schedules its own gains of a base law (log-scaled around
+    the law's own, so ``a = 0`` is the base law):
+
+    ``k_i = k₀ · k_range^(a_i,0)``, ``g_i = g₀ · gain_range^(a_i,1)`` and
+    ``τ_i = law(k_i, g_i)`` — for control1 ``−k_i q̇_i − g_i[(q_i − P_Xi(q_i)) + Σ_j a_ij (q_i − q_j)]``,
+    for control2 ``C_i q̇_i − M_i[k_i q̇_i + g_i(…)]``, for control3 control1's minus its avoidance
+    term. Action dimensions beyond the second (``m > 2``) are unused; with ``m = 1`` only ``k``.
+    """
+
+    name = "gains"
+
+    def __init__(
+        self,
+        law: ctl.Law,
+        k: float | None = None,
+        position_gain: float = 1.0,
+        k_range: float = 3.0,
+        gain_range: float = 4.0,
+    ) -> None:
+        self.law = law
+        self.k = float(law.k if k is None else k)
+        self.position_gain = float(position_gain)
+        self.k_range, self.gain_range = float(k_range), float(gain_range)
+
+    def gains(self, a: np.ndarray) -> tuple[np.ndarray, Any]:
+        """``(k, g)`` per agent, each ``(E, n, 1)``, from actions ``(E, n, m)`` (clipped to [-1, 1])."""
+        a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        k = self.k * self.k_range ** a[..., 0:1]
+        g = (
+            self.position_gain * self.gain_range ** a[..., 1:2]
+            if a.shape[-1] > 1
+            else (self.position_gain)
+        )
+        return k, g
+
+    def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
+        k, g = self.gains(a)
+        return self.law_torque(ctx, k, g)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "type": "gains",
+            "law": self.law.to_dict(),
+            "k": self.k,
+            "position_gain": self.position_gain,
+            "k_range": self.k_range,
+            "gain_range": self.gain_range,
+        }
+
+
+class ResidualMap(_LawMap):
+    """``"residual"``: the base law's torque plus a bounded correction,
+    ``τ_i = τ_law,i + scale · τ_max · a_i`` (``a = 0`` is the law)."""
+
+    name = "residual"
+
+    def __init__(
+        self,
+        law: ctl.Law,
+        k: float | None = None,
+        position_gain: float = 1.0,
+        scale: float = 1.0,
+    ) -> None:
+        self.law = law
+        self.k = float(law.k if k is None else k)
+        self.position_gain = float(position_gain)
+        self.scale = float(scale)
+
+    def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
+        return self.law_torque(ctx) + (self.scale * ctx.tau_max) * np.asarray(a, dtype=np.float64)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "type": "residual",
+            "law": self.law.to_dict(),
+            "k": self.k,
+            "position_gain": self.position_gain,
+            "scale": self.scale,
+        }
+
+
+ACTION_MAPS = {"torque": TorqueMap, "gains": GainsMap, "residual": ResidualMap}
+_KEYS = {
+    "torque": {"type"},
+    "gains": {"type", "law", "k", "position_gain", "k_range", "gain_range"},
+    "residual": {"type", "law", "k", "position_gain", "scale"},
+}
+
+
+def _base_law(spec: Any, scenario: Any) -> ctl.Law:
+    """``action.law``: a name, a ``{"type": ..., gains}`` dict or a law; default the scenario's.
+    A bare name equal to the scenario's law keeps the scenario's gains (e.g. control3's R, r)."""
+    sc_law = getattr(scenario, "law", None)
+    if spec is None:
+        if sc_law is None:
+            raise ValueError(
+                "action.law: the scenario has no law; name one (control1, control2, control3)"
+            )
+        return sc_law
+    if isinstance(spec, ctl.Law):
+        return spec
+    if isinstance(spec, str) and sc_law is not None and spec == sc_law.name:
+        return sc_law
+    if isinstance(spec, str) and spec == "control3" and sc_law is None:
+        raise ValueError("action.law: control3 needs R and r: give {type: control3, R: .., r: ..}")
+    try:
+        return ctl.law_from_dict(spec)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action.law: {exc} (one of {list(ctl.LAWS)})") from None
+
+
+def _number(name: str, v: Any, lower: float, strict: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+        raise ValueError(f"action.{name} must be a number, got {v!r}")
+    x = float(v)
+    if not np.isfinite(x) or (x <= lower if strict else x < lower):
+        rel = ">" if strict else ">="
+        raise ValueError(f"action.{name} must be finite and {rel} {lower:g}, got {v!r}")
+    return x
+
+
 def make_action_map(spec: Any, scenario: Any = None) -> ActionMap:
-    """The map for the ``action=`` option: a name, a ``{"type": name, ...}`` dict or a map."""
+    """The map for the ``action=`` option: a name (``"torque"``, ``"gains"``, ``"residual"``), a
+    ``{"type": name, ...}`` dict (``law``, ``k``, ``position_gain``; ``k_range``, ``gain_range``
+    for gains; ``scale`` for residual) or an :class:`ActionMap`. ``scenario`` gives the default
+    base law (its ``.law``)."""
     if isinstance(spec, ActionMap):
         return spec
-    if (
-        spec is None
-        or spec == "torque"
-        or (isinstance(spec, dict) and spec.get("type") == "torque")
-    ):
-        if isinstance(spec, dict) and set(spec) - {"type"}:
-            raise ValueError(
-                f"action: 'torque' takes no parameters, got {sorted(set(spec) - {'type'})}"
-            )
+    if spec is None:
         return TorqueMap()
-    raise ValueError(f"action must be 'torque' (or a dict with type 'torque'), got {spec!r}")
+    if isinstance(spec, str):
+        spec = {"type": spec}
+    if not isinstance(spec, dict):
+        raise ValueError(
+            f"action must be one of {list(ACTION_MAPS)} or a dict with 'type', got {spec!r}"
+        )
+    kind = spec.get("type")
+    if kind not in ACTION_MAPS:
+        raise ValueError(f"action.type must be one of {list(ACTION_MAPS)}, got {kind!r}")
+    unknown = sorted(set(spec) - _KEYS[kind])
+    if unknown:
+        raise ValueError(
+            f"action: unknown key(s) {unknown} for {kind!r}; valid keys are {sorted(_KEYS[kind])}"
+        )
+    if kind == "torque":
+        return TorqueMap()
+    kw: dict[str, float] = {}
+    if spec.get("k") is not None:
+        kw["k"] = _number("k", spec["k"], 0.0)
+    if "position_gain" in spec:
+        kw["position_gain"] = _number("position_gain", spec["position_gain"], 0.0)
+    if kind == "gains":
+        for key in ("k_range", "gain_range"):
+            if key in spec:
+                kw[key] = _number(key, spec[key], 1.0, strict=False)
+        return GainsMap(_base_law(spec.get("law"), scenario), **kw)
+    if "scale" in spec:
+        kw["scale"] = _number("scale", spec["scale"], 0.0)
+    return ResidualMap(_base_law(spec.get("law"), scenario), **kw)
 
 
-__all__ = ["ActionContext", "ActionMap", "TorqueMap", "make_action_map"]
+def context_from_core(core: Any) -> ActionContext:
+    """The :class:`ActionContext` of a :class:`~setagg_env.batch.BatchCore` now."""
+    return ActionContext(
+        core.q, core.qd, core.offset(core.q), core.adjacency(), core.model, core.tau_max
+    )
+
+
+__all__ = [
+    "ACTION_MAPS",
+    "ActionContext",
+    "ActionMap",
+    "GainsMap",
+    "ResidualMap",
+    "TorqueMap",
+    "context_from_core",
+    "make_action_map",
+]

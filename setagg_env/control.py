@@ -121,6 +121,12 @@ def set_consensus_torque(k, qd, offset, disagree):
     return -k * qd - offset - disagree
 
 
+def _is_one(g: Any) -> bool:
+    """Whether a position gain is the scalar 1 (then the law's arithmetic is left untouched,
+    bit for bit)."""
+    return np.isscalar(g) and g == 1.0
+
+
 @dataclass(frozen=True)
 class Law:
     """A control law: gains plus :meth:`from_terms`, its single implementation."""
@@ -135,6 +141,15 @@ class Law:
         positive("k", self.k)
 
     def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+        return self.from_terms_gains(self.k, 1.0, qd, offset, disagree, avoid, M, Cqd)
+
+    def from_terms_gains(
+        self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
+    ) -> np.ndarray:
+        """The law with damping ``k`` and a gain ``g`` on its position terms (offset and
+        disagreement), each a scalar or a per-agent array broadcasting to ``(..., n, 1)``:
+        the ``"gains"`` action map (:mod:`setagg_env.actions`) and the tuned expert.
+        ``k = self.k, g = 1`` is :meth:`from_terms`."""
         raise NotImplementedError
 
     def __call__(
@@ -181,8 +196,12 @@ class SetAggregation(Law):
     name: ClassVar[str] = "control1"
     equation: ClassVar[str] = "tau_i = -k qd_i - (q_i - P_Xi(q_i)) - sum_j a_ij (q_i - q_j)"
 
-    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
-        return set_consensus_torque(self.k, qd, offset, disagree)
+    def from_terms_gains(
+        self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
+    ) -> np.ndarray:
+        if _is_one(position_gain):
+            return set_consensus_torque(k, qd, offset, disagree)
+        return set_consensus_torque(k, qd, position_gain * offset, position_gain * disagree)
 
 
 @dataclass(frozen=True)
@@ -197,10 +216,15 @@ class ModelBased(Law):
     )
     needs_model: ClassVar[bool] = True
 
-    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+    def from_terms_gains(
+        self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
+    ) -> np.ndarray:
         if M is None or Cqd is None:
             raise ValueError("control2 needs the agent's own M and C q̇: pass M= and Cqd=")
-        v = self.k * qd + offset + disagree
+        if _is_one(position_gain):
+            v = k * qd + offset + disagree
+        else:
+            v = k * qd + position_gain * (offset + disagree)
         return Cqd - np.einsum("...ij,...j->...i", M, v)
 
     def check_gain(self, n: int, a_max: float) -> bool:
@@ -239,10 +263,14 @@ class CollisionAvoiding(Law):
                 f"R must be > r (sensing radius above safety radius), got R={self.R}, r={self.r}"
             )
 
-    def from_terms(self, qd, offset, disagree, avoid=None, M=None, Cqd=None) -> np.ndarray:
+    def from_terms_gains(
+        self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
+    ) -> np.ndarray:
         if avoid is None:
             raise ValueError("control3 needs the avoidance term: pass avoid=")
-        return set_consensus_torque(self.k, qd, offset, disagree) - avoid
+        if not _is_one(position_gain):
+            offset, disagree = position_gain * offset, position_gain * disagree
+        return set_consensus_torque(k, qd, offset, disagree) - avoid
 
 
 LAWS: dict[str, type[Law]] = {

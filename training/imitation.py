@@ -23,7 +23,7 @@ def collect_demos(
     obs_l, act_l, rew_l = [], [], []
     obs = b.observe()
     for _ in range(b.max_cycles):
-        act = expert.act_batch(obs)
+        act = np.clip(expert.act_batch(obs), -1.0, 1.0)  # the raw proposal, clipped as applied
         obs_l.append(obs)
         act_l.append(act)
         obs, rew, term, trunc, _ = b.step(act)
@@ -146,7 +146,7 @@ def dagger(
         new_o, new_a = [], []
         for _ in range(b.max_cycles):
             new_o.append(obs.reshape(-1, obs.shape[-1]))
-            new_a.append(teacher.act_batch(obs).reshape(-1, b.m))
+            new_a.append(np.clip(teacher.act_batch(obs), -1.0, 1.0).reshape(-1, b.m))
             obs, _, term, trunc, _ = b.step(student.act_batch(obs))
             if np.all(term | trunc):
                 break
