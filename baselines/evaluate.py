@@ -336,10 +336,10 @@ def make_policy(
     if spec == "tuned-expert":
         seeds = tune_seeds or split_seeds("train", 20)
         return tune_expert(env_options, seeds)[0]
-    if spec == "zero":
-        return ZeroPolicy(holder)
-    if spec == "random":
-        return RandomPolicy(holder, seed=0)
+    if spec in ("zero", "random"):  # no torque / uniform torques, whatever the env's map
+        pol = ZeroPolicy(holder) if spec == "zero" else RandomPolicy(holder, seed=0)
+        pol.env_action = "torque"
+        return pol
     p = Path(spec)
     if (p.suffix == ".zip" and p.is_file()) or (
         p.is_dir() and ((p / "model.zip").is_file() or (p / "best_model.zip").is_file())
@@ -347,7 +347,7 @@ def make_policy(
         pol = SB3Policy(str(p))
         cfg = model_config(p) or {}
         pol.env_action = (cfg.get("env") or {}).get("action", env_options.get("action"))
-        pol.name = p.name if p.is_dir() else p.parent.name + "/" + p.stem
+        pol.name = p.parent.name + "/" + p.stem if not p.is_dir() or p.name == "best" else p.name
         return pol
     if p.is_dir():
         from .rllib_policy import is_rllib_checkpoint
@@ -410,30 +410,48 @@ def plot_results(
     batches: dict[str, EpisodeBatch],
     env_options: dict[str, Any],
     out: Path,
+    title: str = "",
+    seed0: int | None = None,
 ) -> list[Path]:
-    """Bar charts of the metrics side by side, and each policy's trajectory on episode 0."""
+    """``metrics.png``: the metrics side by side (log scales where values span decades; a
+    time to ε never reached reads "not reached"); ``trajectories.png``: each policy's joint
+    trajectories on episode 0 with X₀ (zoomed in where the trajectories dwarf it)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(results)
-    keys = [
-        "success_rate",
-        "final_dist_mean",
-        "time_to_eps_mean",
-        "min_pair_dist",
-        "energy_mean",
-        "return_mean",
+    panels = [
+        ("success_rate", "success rate", False),
+        ("final_dist_mean", "final distance to X₀ [rad]", True),
+        ("time_to_eps_mean", "time to ε [s]", False),
+        ("min_pair_dist", "smallest pair distance [rad]", True),
+        ("energy_mean", "energy Σ‖τ‖²dt [N²·m²·s]", True),
+        ("return_mean", "return (mean over agents)", False),
     ]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
-    for ax, k in zip(axes.ravel(), keys):
-        vals = [results[nm][k] if np.isfinite(results[nm][k]) else 0.0 for nm in names]
-        ax.bar(range(len(names)), vals, color=[f"C{i}" for i in range(len(names))])
-        ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
-        ax.set_title(dict(COLUMNS).get(k, k))
-        if k in ("final_dist_mean",):
+    colors = [plt.cm.tab10(i % 10) for i in range(len(names))]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
+    for ax, (k, lab, log) in zip(axes.ravel(), panels):
+        vals = np.array([results[nm][k] for nm in names], dtype=float)
+        fin = np.isfinite(vals) & ((not log) | (vals > 0))
+        ax.bar(np.flatnonzero(fin), vals[fin], color=[c for c, f in zip(colors, fin) if f])
+        if log and fin.any():
             ax.set_yscale("log")
+        if k == "return_mean" and fin.any() and np.nanmin(vals) < 0 < -np.nanmin(vals) / 1e3:
+            ax.set_yscale("symlog", linthresh=max(1.0, np.nanmax(np.abs(vals)) * 1e-3))
+        if log and fin.any():
+            ax.yaxis.set_minor_formatter(plt.NullFormatter())
+        for i in np.flatnonzero(~fin):
+            txt = "not reached" if k == "time_to_eps_mean" else "0" if vals[i] == 0 else "n/a"
+            ax.text(i, 0.5, txt, transform=ax.get_xaxis_transform(), ha="center", va="center",
+                    rotation=90, fontsize=8, color="0.3")  # fmt: skip
+        ticks = [nm.replace(":", ":\n").replace(",", ", ") for nm in names]
+        ax.set_xticks(range(len(names)), ticks, rotation=30, ha="right", fontsize=7.5)
+        ax.set_xlim(-0.6, len(names) - 0.4)
+        ax.set_title(lab, fontsize=10)
+        ax.grid(axis="y", alpha=0.3, which="both")
+    fig.suptitle(title or "evaluation", fontsize=10)
     fig.tight_layout()
     p1 = out / "metrics.png"
     fig.savefig(p1, dpi=110)
@@ -441,25 +459,45 @@ def plot_results(
 
     b = make_core(env_options, 1)
     x0 = b.x0
-    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False)
     for ax, nm in zip(axes[0], names):
         tr = batches[nm].traj
         if tr.shape[-1] == 2:
+            o = None
             if hasattr(x0, "outline"):
-                o = x0.outline()
-                o = o + batches[nm].shift0  # X0 moved with episode 0's sets
-                ax.fill(
-                    o[:, 0],
-                    o[:, 1],
-                    color="tab:green",
-                    alpha=0.3,
-                    label="X0",
-                )
-            for i in range(tr.shape[1]):
-                ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8)
-                ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=4)
+                o = x0.outline() + batches[nm].shift0  # X0 moved with episode 0's sets
+            n = tr.shape[1]
+            cmap = plt.cm.tab10 if n <= 10 else plt.cm.tab20
+            for i in range(n):
+                c = cmap(i % cmap.N)
+                ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.9, color=c)
+                ax.plot(tr[0, i, 0], tr[0, i, 1], "x", ms=5, color=c)
+                ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=6, color=c, mec="k", zorder=4)
+            if o is not None:
+                ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35, zorder=3, label="X₀")
+                ax.plot(o[:, 0], o[:, 1], color="darkgreen", lw=1.5, zorder=3)
+                span = np.ptp(tr.reshape(-1, 2), axis=0).max()
+                size = max(np.ptp(o, axis=0).max(), 1e-9)
+                if span > 15 * size:  # X0 would vanish: an inset around it
+                    ins = ax.inset_axes([0.62, 0.62, 0.36, 0.36])
+                    ins.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35)
+                    for i in range(n):
+                        ins.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8, color=cmap(i % cmap.N))
+                    c0 = o.mean(0)
+                    ins.set_xlim(c0[0] - 1.5 * size, c0[0] + 1.5 * size)
+                    ins.set_ylim(c0[1] - 1.5 * size, c0[1] + 1.5 * size)
+                    ins.set_title("near X₀", fontsize=7)
+                    ins.tick_params(labelsize=6)
             ax.set_aspect("equal", "datalim")
-        ax.set_title(f"{nm}\nsuccess {results[nm]['success_rate']:.2f}", fontsize=9)
+            ax.set_xlabel("q₁ [rad]")
+            ax.set_ylabel("q₂ [rad]")
+            ax.legend(loc="lower left", fontsize=7)
+        ep = f"episode 0 (seed {seed0})" if seed0 is not None else "episode 0"
+        ax.set_title(
+            f"{nm}\n{ep}; success over all episodes {results[nm]['success_rate']:.2f}\n"
+            "× start, ● end",
+            fontsize=8,
+        )
     fig.tight_layout()
     p2 = out / "trajectories.png"
     fig.savefig(p2, dpi=110)
@@ -504,9 +542,20 @@ def evaluate(
             f"randomize = {env_options.get('randomize', False)}"
         )
         md = write_table(results, out, header)
-        plot_results(results, batches, env_options, out)
+        ttl = header.replace("`", "").replace(", eps = ", "\neps = ")
+        plot_results(results, batches, env_options, out, title=ttl, seed0=seeds[0])
         print(md)
     return results
+
+
+def _one_thread() -> None:
+    """Torch on one thread: evaluation runs small batches, where threads only contend."""
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -544,6 +593,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", default="runs/eval", help="output folder for tables and figures")
     args = ap.parse_args(argv)
+    _one_thread()
     try:
         env_options: dict[str, Any] = {}
         if args.config:

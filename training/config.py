@@ -1,48 +1,216 @@
-"""Training configuration: the shipped YAML default merged with a user file and CLI overrides."""
+"""Training configuration: a typed schema (dataclasses) filled from the shipped YAML default, a
+user file and command-line overrides, in that order.
+
+Every value is checked at load: numbers are coerced where that loses nothing (``2e6`` → the
+int 2000000; an int where a float is expected), anything else is refused with a ``ValueError``
+naming the key (``ppo.learning_rate``); unknown keys are refused with the valid ones. YAML is
+read with YAML 1.2 floats (``3e-5`` is a float). The env options (``env:``) are checked by the
+env itself (``EnvConfig``) when training starts. :func:`load_config` returns the plain dict
+that the trainer reads (``asdict`` of :class:`TrainConfig`).
+"""
 
 from __future__ import annotations
 
-import copy
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from setagg_env.options import load_yaml_file, merge
 
 DEFAULT = Path(__file__).with_name("configs") / "default.yaml"
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[str, Any]:
-    out = copy.deepcopy(base)
+@dataclass
+class PPOConfig:
+    """SB3 PPO hyperparameters (``learning_rate`` decays linearly to 0 when ``lr_schedule`` is
+    ``linear``)."""
+
+    learning_rate: float = 3e-4
+    lr_schedule: str = "linear"
+    n_steps: int = 128
+    batch_size: int = 8192
+    n_epochs: int = 4
+    gamma: float = 0.995
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    target_kl: float | None = None
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    activation: str = "tanh"
+    log_std_init: float = 0.0
+    use_sde: bool = False
+    sde_sample_freq: int = -1
+
+
+@dataclass
+class SACConfig:
+    """SB3 SAC hyperparameters."""
+
+    learning_rate: float = 3e-4
+    lr_schedule: str = "linear"
+    buffer_size: int = 1_000_000
+    batch_size: int = 1024
+    learning_starts: int = 10_000
+    train_freq: int = 1
+    gradient_steps: int = 1
+    gamma: float = 0.995
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    activation: str = "relu"
+
+
+@dataclass
+class NormalizeConfig:
+    """VecNormalize: running observation (and return) statistics, saved beside the model as
+    ``vecnormalize.pkl`` and applied by ``SB3Policy`` at evaluation."""
+
+    obs: bool = True
+    reward: bool = False
+    clip_obs: float = 10.0
+
+
+@dataclass
+class TrainConfig:
+    """Everything ``python -m training.train`` reads (README "Training")."""
+
+    algo: str = "ppo"
+    bc_episodes: int = 0
+    bc_epochs: int = 20
+    bc_lr: float = 1e-3
+    bc_log_std: float = -3.0
+    dagger_rounds: int = 0
+    dagger_episodes: int = 16
+    dagger_epochs: int = 8
+    num_envs: int = 64
+    timesteps: int = 20_000_000
+    eval_every: int = 2_000_000
+    eval_episodes: int = 16
+    eval_stochastic: bool = True
+    time_limit_s: float | None = None
+    env: dict[str, Any] = field(default_factory=dict)
+    normalize: NormalizeConfig = field(default_factory=NormalizeConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"algo must be ppo or sac, got {self.algo!r}")
+        for name in ("num_envs", "timesteps", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for sec in (self.ppo, self.sac):
+            if sec.lr_schedule not in ("linear", "constant"):
+                raise ValueError(f"lr_schedule must be linear or constant, got {sec.lr_schedule!r}")
+            if sec.activation not in ("tanh", "relu"):
+                raise ValueError(f"activation must be tanh or relu, got {sec.activation!r}")
+
+
+def _coerce(key: str, tp: Any, v: Any) -> Any:
+    """``v`` as type ``tp`` (the dataclass field's), or ``ValueError`` naming ``key``."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if v is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(key, inner, v)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, v, key + ".")
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise ValueError(f"{key} must be true or false, got {v!r}")
+        return v
+    if tp is int:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not float(v).is_integer():
+            raise ValueError(f"{key} must be an integer, got {v!r}")
+        return int(v)
+    if tp is float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"{key} must be a finite number, got {v!r}")
+        return float(v)
+    if tp is str:
+        if not isinstance(v, str):
+            raise ValueError(f"{key} must be a string, got {v!r}")
+        return v
+    if origin is list:
+        (inner,) = typing.get_args(tp)
+        if not isinstance(v, list | tuple):
+            raise ValueError(f"{key} must be a list, got {v!r}")
+        return [_coerce(f"{key}[{i}]", inner, x) for i, x in enumerate(v)]
+    if origin is dict:
+        if not isinstance(v, dict):
+            raise ValueError(f"{key} must be a mapping, got {v!r}")
+        return dict(v)
+    return v  # pragma: no cover
+
+
+def _build(cls: type, d: Any, prefix: str = "") -> Any:
+    """``cls`` from the mapping ``d`` (missing keys take the defaults), every value checked."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{prefix.rstrip('.') or 'config'} must be a mapping, got {d!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        hint = ""
+        if "residual" in unknown:
+            hint = " (the residual mode is the env option action: residual)"
+        raise ValueError(
+            f"unknown config key(s) {[prefix + k for k in unknown]}{hint}; valid keys: {names}"
+        )
+    kw = {k: _coerce(prefix + k, hints[k], v) for k, v in d.items()}
+    try:
+        return cls(**kw)
+    except ValueError as exc:
+        raise ValueError(f"{prefix}{exc}" if prefix else str(exc)) from None
+
+
+def schema_defaults() -> dict[str, Any]:
+    """The shipped default configuration as a dict (``training/configs/default.yaml``)."""
+    return dataclasses.asdict(_build(TrainConfig, load_yaml_file(DEFAULT) or {}))
+
+
+def load_config(path: str | Path | None = None, **overrides: Any) -> dict[str, Any]:
+    """The default config, updated by the YAML file at ``path`` and then ``overrides``
+    (``None`` values skipped; ``env`` merges option by option), checked by the schema."""
+    cfg = load_yaml_file(DEFAULT) or {}
+    if path is not None:
+        user = load_yaml_file(path) or {}
+        if not isinstance(user, dict):
+            raise ValueError(f"config file {str(path)!r} must hold a mapping")
+        cfg = _merge_config(cfg, user)
+    over = {k: v for k, v in overrides.items() if v is not None}
+    cfg = _merge_config(cfg, over)
+    return dataclasses.asdict(_build(TrainConfig, cfg))
+
+
+def _merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """Sections (``ppo``, ``env``, …) merge key by key; inside ``env``, ``randomize``,
+    ``reward`` and ``action`` are replaced whole (a user's ``action`` is not merged with ours)."""
+    out = dict(base)
     for k, v in over.items():
-        if k not in out:
-            raise ValueError(f"unknown config key {path + k!r}; known keys: {sorted(out)}")
-        if isinstance(out[k], dict) and isinstance(v, dict) and k not in ("randomize", "reward"):
-            out[k] = _merge(out[k], v, path + k + ".")
+        if k == "env" and isinstance(v, dict):
+            env = dict(out.get("env") or {})
+            env.update(v)
+            out["env"] = env
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
         else:
             out[k] = v
     return out
 
 
-def load_config(path: str | Path | None = None, **overrides: Any) -> dict[str, Any]:
-    """The default config, updated by the YAML file at ``path`` and then ``overrides``."""
-    cfg = yaml.safe_load(DEFAULT.read_text())
-    cfg["env"].setdefault("reward", {})
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"config file {str(p)!r} does not exist")
-        user = yaml.safe_load(p.read_text()) or {}
-        if not isinstance(user, dict):
-            raise ValueError(f"config file {str(p)!r} must hold a mapping")
-        if "env" in user:
-            env = user.pop("env")
-            cfg["env"].update(env)  # env options are validated by EnvConfig
-        cfg = _merge(cfg, user)
-    for k, v in overrides.items():
-        if v is None:
-            continue
-        if k == "env":
-            cfg["env"].update(v)
-        else:
-            cfg = _merge(cfg, {k: v})
-    return cfg
+__all__ = [
+    "DEFAULT",
+    "NormalizeConfig",
+    "PPOConfig",
+    "SACConfig",
+    "TrainConfig",
+    "load_config",
+    "schema_defaults",
+]

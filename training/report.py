@@ -1,8 +1,14 @@
-"""The README's learning result: test-seed table (mean ± std over training seeds) and the
-validation learning curves, from finished ``training.train`` runs.
+"""The README's learning results, regenerated from finished ``training.train`` runs: the
+analytic front (every applicable law over k × position gain), the tuned expert (tuned on
+training seeds, validated on validation seeds), baselines and learned rows on the same test
+seeds (mean ± std over training seeds), the 20 % target test, the front figure and the
+learning curves.
 
-``python -m training.report --group default runs/fixed-default-s0 runs/fixed-default-s1 ...
---group ppo-scratch runs/fixed-scratch-s0 --episodes 50 --out docs/results``
+``python -m training.report --config training/configs/default.yaml --group gains
+runs/fixed-gains-s0 runs/fixed-gains-s1 --episodes 50 --out docs/results/fixed``
+
+Policies in ``--baselines`` take the spec of ``baselines.evaluate`` (``expert``,
+``expert:law=control2,k=2,position_gain=4``, ``zero``, ``random``, a model folder).
 """
 
 from __future__ import annotations
@@ -10,22 +16,60 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from baselines.evaluate import COLUMNS, _fmt, evaluate
+from baselines.evaluate import (
+    COLUMNS,
+    GAIN_GRID,
+    K_GRID,
+    _rank_key,
+    analytic_front,
+    beats_front,
+    make_core,
+    make_policy,
+    pareto,
+    run_episodes,
+    split_seeds,
+)
+from baselines.policies import expert_from_params
+from setagg_env.formatting import fmt, json_clean
+
+from .config import load_config
+
+METRICS = [k for k, _ in COLUMNS] + ["clipped_frac"]
 
 
 def _read_curve(run: Path) -> dict[str, np.ndarray]:
     with open(run / "eval.csv") as f:
         rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
-def learning_curves(groups: dict[str, list[Path]], expert: dict[str, float], path: Path) -> None:
-    """Validation success rate and time to ε against agent-steps, mean ± std over seeds."""
+def _run_config(run: Path) -> dict[str, Any]:
+    from setagg_env.options import load_yaml_file
+
+    p = run / "config.yaml"
+    return load_yaml_file(p) if p.is_file() else {}
+
+
+def run_model(run: Path, which: str = "best") -> Path:
+    """The model folder of a run: ``run/best`` (selected on validation) or the run itself."""
+    p = run / which if which else run
+    if not (p / "model.zip").is_file():
+        raise ValueError(f"{str(p)!r} holds no model.zip (a training.train run folder?)")
+    return p
+
+
+def learning_curves(
+    groups: dict[str, list[Path]], expert: dict[str, float], title: str, path: Path
+) -> None:
+    """Validation success and time to ε (deterministic: solid; stochastic: dashed) against
+    agent-steps, mean ± std over seeds, with the paper's expert."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -37,91 +81,375 @@ def learning_curves(groups: dict[str, list[Path]], expert: dict[str, float], pat
         L = min(len(c["timesteps"]) for c in curves)
         x = curves[0]["timesteps"][:L] / 1e6
         for ax, key in zip(axes, ("success_rate", "time_to_eps_mean")):
-            ys = np.array([c[key][:L] for c in curves])
-            mu, sd = np.nanmean(ys, 0), np.nanstd(ys, 0)
-            ax.plot(
-                x, mu, color=f"C{gi}", label=f"{name} ({len(runs)} seed{'s' * (len(runs) > 1)})"
-            )
-            ax.fill_between(x, mu - sd, mu + sd, color=f"C{gi}", alpha=0.2)
+            for pre, ls, lab in (("", "-", "deterministic"), ("stoch_", "--", "stochastic")):
+                if pre + key not in curves[0]:
+                    continue
+                ys = np.array([c[pre + key][:L] for c in curves])
+                with np.errstate(all="ignore"):
+                    mu, sd = np.nanmean(ys, 0), np.nanstd(ys, 0)
+                nseed = f"{len(runs)} seed{'s' * (len(runs) > 1)}"
+                ax.plot(x, mu, ls, color=f"C{gi}", label=f"{name}, {lab} ({nseed})")
+                if ls == "-":
+                    ax.fill_between(x, mu - sd, mu + sd, color=f"C{gi}", alpha=0.2)
     for ax, key, lab in zip(
         axes, ("success_rate", "time_to_eps_mean"), ("success rate", "time to ε [s]")
     ):
-        ax.axhline(expert[key], color="k", ls="--", lw=1, label="expert (control1, k=1)")
-        ax.set_xlabel("agent-steps [M]")
+        ax.axhline(expert[key], color="k", ls=":", lw=1.2, label="paper's expert")
+        ax.set_xlabel("agent-steps [millions]")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axes[0].set_ylim(-0.05, 1.05)
-    axes[0].legend(fontsize=8)
-    fig.suptitle("randomized fixed: validation seeds during training (16 episodes per point)")
+    axes[0].set_title("validation success")
+    axes[1].set_title("validation time to ε (successful episodes)")
+    axes[1].legend(fontsize=8)
+    fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def front_figure(
+    grid: list[dict[str, Any]],
+    expert: dict[str, float],
+    tuned: dict[str, Any],
+    learned: dict[str, list[dict[str, float]]],
+    title: str,
+    path: Path,
+) -> None:
+    """Time to ε against energy: every grid point (marker by law, colour by success), the
+    front of the points with success ≥ the paper's expert's, the paper's and the tuned expert,
+    and each learned group (mean ± std over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8.5, 7))
+    markers = {"control1": "o", "control2": "s", "control3": "^"}
+    ok = [r for r in grid if np.isfinite(r["time_to_eps_mean"])]
+    sc = None
+    for law in sorted({r["law"] for r in ok}):
+        rs = [r for r in ok if r["law"] == law]
+        sc = ax.scatter(
+            [r["energy_mean"] for r in rs],
+            [r["time_to_eps_mean"] for r in rs],
+            c=[r["success_rate"] for r in rs],
+            cmap="viridis",
+            vmin=0,
+            vmax=1,
+            marker=markers.get(law, "o"),
+            s=36,
+            edgecolors="k",
+            linewidths=0.4,
+            label=f"{law} grid (k × position gain)",
+            zorder=2,
+        )
+    front = pareto(grid, min_success=expert["success_rate"])
+    if front:
+        ax.step(
+            [r["energy_mean"] for r in front],
+            [r["time_to_eps_mean"] for r in front],
+            where="post",
+            color="0.3",
+            lw=1.2,
+            zorder=1,
+            label=f"front (success ≥ {expert['success_rate']:.2f})",
+        )
+    n_fail = len(grid) - len(ok)
+    ax.plot(
+        expert["energy_mean"],
+        expert["time_to_eps_mean"],
+        "*",
+        ms=16,
+        color="tab:red",
+        mec="k",
+        zorder=4,
+        label="paper's expert",
+    )
+    ax.plot(
+        tuned["test"]["energy_mean"],
+        tuned["test"]["time_to_eps_mean"],
+        "P",
+        ms=12,
+        color="tab:orange",
+        mec="k",
+        zorder=4,
+        label=f"tuned expert ({tuned['law']}, k={tuned['k']:g}, gain {tuned['position_gain']:g})",
+    )
+    for gi, (name, rows) in enumerate(learned.items()):
+        e = np.array([r["energy_mean"] for r in rows])
+        t = np.array([r["time_to_eps_mean"] for r in rows])
+        good = np.isfinite(t)
+        ng = int(good.sum())
+        if not good.any():
+            continue
+        ax.errorbar(
+            e[good].mean(),
+            t[good].mean(),
+            xerr=e[good].std() if good.sum() > 1 else None,
+            yerr=t[good].std() if good.sum() > 1 else None,
+            fmt="D",
+            ms=9,
+            color=f"C{gi + 3}",
+            mec="k",
+            capsize=4,
+            zorder=5,
+            label=f"learned: {name} (mean ± std, {ng} seed{'s' * (ng > 1)})",
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("control energy Σ‖τ‖² dt of the applied torque [N²·m²·s]")
+    ax.set_ylabel("time to ε [s] (successful episodes)")
+    ax.grid(alpha=0.3, which="both")
+    if sc is not None:
+        fig.colorbar(sc, ax=ax, label="success rate")
+    ttl = title
+    if n_fail:
+        ttl += f"\n({n_fail} grid point{'s' * (n_fail > 1)} never reached ε: not drawn)"
+    ax.set_title(ttl, fontsize=10)
+    from matplotlib.ticker import LogLocator, ScalarFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(ScalarFormatter())
+        axis.set_minor_formatter(ScalarFormatter() if axis is ax.yaxis else plt.NullFormatter())
+    ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5)))
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _row_md(name: str, vals: list[dict[str, float]]) -> str:
+    cells = []
+    for k in METRICS:
+        xs = np.array([v[k] for v in vals], dtype=float)
+        fin = xs[np.isfinite(xs)]
+        if not fin.size:
+            cells.append("-")
+        elif len(vals) > 1:
+            cells.append(f"{fmt(fin.mean())} ± {fmt(fin.std())}")
+        else:
+            cells.append(fmt(fin.mean()))
+    return f"| {name} | " + " | ".join(cells) + " |"
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):  # pragma: no cover
+        return "unknown"
+
+
+def report(
+    env_opts: dict[str, Any],
+    groups: dict[str, list[Path]],
+    out: Path,
+    episodes: int = 50,
+    tune_episodes: int = 20,
+    baselines: list[str] | None = None,
+    which: str = "best",
+    k_grid=K_GRID,
+    gain_grid=GAIN_GRID,
+    config_name: str = "",
+) -> dict[str, Any]:
+    """Every table and figure of one scenario into ``out``; returns the results dict."""
+    t0 = time.time()
+    test = split_seeds("test", episodes)
+    train_seeds = split_seeds("train", tune_episodes, offset=900_000)
+    val = split_seeds("validation", tune_episodes, offset=900_000)
+    sc = make_core({**env_opts, "action": "torque"}, 1)
+    print(f"analytic front on {len(train_seeds)} training seeds (tuning) ...", flush=True)
+    grid_train = analytic_front(env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid)
+    best = max(grid_train, key=_rank_key)
+    tuned_pol = expert_from_params(sc, {k: best[k] for k in ("law", "k", "position_gain")})
+    tuned_pol.env_action = "torque"
+    tuned = {
+        **{k: best[k] for k in ("law", "k", "position_gain", "spec")},
+        "train": {k: best[k] for k in METRICS},
+        "validation": run_episodes(tuned_pol, val, env_opts).summary(),
+    }
+    print(f"tuned expert: {best['spec']} ({time.time() - t0:.0f} s)", flush=True)
+    print(f"analytic front on {episodes} test seeds ...", flush=True)
+    grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid)
+    tuned["test"] = next(r for r in grid if r["spec"] == best["spec"])
+    rows: dict[str, list[dict[str, float]]] = {}
+    for spec in baselines or ["expert", "zero", "random"]:
+        pol = make_policy(spec, env_opts)
+        rows[pol.name] = [run_episodes(pol, test, env_opts).summary()]
+    expert = rows.get(
+        "expert", [run_episodes(make_policy("expert", env_opts), test, env_opts).summary()]
+    )[0]
+    rows = {"expert": [expert], f"tuned expert ({best['spec']})": [tuned["test"]], **rows}
+    learned: dict[str, list[dict[str, float]]] = {}
+    targets: dict[str, Any] = {}
+    for name, runs in groups.items():
+        per = []
+        for r in runs:
+            pol = make_policy(str(run_model(r, which)), env_opts)
+            s = run_episodes(pol, test, env_opts).summary()
+            s["target"] = beats_front(s, grid)
+            per.append(s)
+            f = s["target"]
+            w = f["worst"]
+            print(
+                f"{name} {r.name}: success {s['success_rate']:.2f}, time to eps "
+                f"{fmt(s['time_to_eps_mean'])} s, energy {fmt(s['energy_mean'])}; margin against "
+                f"the front {fmt(f['factor'])} (limited by {w['spec'] if w else '-'})",
+                flush=True,
+            )
+        learned[name] = per
+        rows[f"learned: {name}"] = per
+        targets[name] = [p["target"] for p in per]
+    title = (
+        f"{sc.scenario.name} (randomized), {episodes} test episodes, τ_max = {sc.tau_max:g} N·m, "
+        f"dt = {sc.dt:g} s, ε = {sc.eps:g}"
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    front_figure(grid, expert, tuned, learned, title, out / "front.png")
+    curve_groups = {
+        n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
+    }
+    if curve_groups:
+        n_val = len(_read_curve(next(iter(curve_groups.values()))[0])["timesteps"])
+        cfg0 = _run_config(next(iter(curve_groups.values()))[0])
+        v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
+        v_exp = run_episodes(make_policy("expert", env_opts), v_seeds, env_opts).summary()
+        learning_curves(
+            curve_groups,
+            v_exp,
+            f"{sc.scenario.name}: validation during training ({len(v_seeds)} validation "
+            f"episodes per point, {n_val} points)",
+            out / "learning_curve.png",
+        )
+    # ---- tables
+    head = "| policy | " + " | ".join([c for _, c in COLUMNS] + ["clipped frac"]) + " |"
+    sep = "|---" * (len(METRICS) + 1) + "|"
+    lines = [f"{title}; commit {_git_commit()}; config {config_name or '-'}", "", head, sep]
+    lines += [_row_md(n, v) for n, v in rows.items()]
+    lines += [
+        "",
+        "Target (every grid point with success ≥ the policy's is ≥ 1.2× slower to ε "
+        "or uses ≥ 1.2× its energy): margin = min over those points of "
+        "max(time ratio, energy ratio); ≥ 1.2 meets it.",
+        "",
+        "| learned | seed run | success | time to ε [s] | energy | margin | limiting grid point | meets |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, per in learned.items():
+        for r, s in zip(groups[name], per):
+            f = s["target"]
+            w = f["worst"]
+            lim = "-"
+            if w:
+                lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
+            lines.append(
+                f"| {name} | {r.name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
+                f"{fmt(s['energy_mean'])} | {fmt(f['factor'])} | {lim} | "
+                f"{'yes' if f['beats'] else 'no'} |"
+            )
+    lines += [
+        "",
+        f"Tuned expert: {best['spec']} (best of {len(grid_train)} grid points on "
+        f"{len(train_seeds)} training seeds by success, then time to ε); validation "
+        f"({len(val)} seeds): success {fmt(tuned['validation']['success_rate'])}, time to ε "
+        f"{fmt(tuned['validation']['time_to_eps_mean'])} s, energy "
+        f"{fmt(tuned['validation']['energy_mean'])}.",
+        "",
+        "Analytic grid on the test seeds (front = not beaten in both time and energy by a "
+        "point of success ≥ its own):",
+        "",
+        "| law | k | position gain | success | time to ε [s] | energy | on front |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    fr = {id(r) for r in pareto(grid, min_success=0.0)}
+    for r in grid:
+        lines.append(
+            f"| {r['law']} | {r['k']:g} | {r['position_gain']:g} | {fmt(r['success_rate'])} | "
+            f"{fmt(r['time_to_eps_mean'])} | {fmt(r['energy_mean'])} | {'yes' if id(r) in fr else ''} |"
+        )
+    md = "\n".join(lines) + "\n"
+    (out / "table.md").write_text(md)
+    res = {
+        "title": title,
+        "commit": _git_commit(),
+        "config": config_name,
+        "rows": rows,
+        "tuned": tuned,
+        "grid": grid,
+        "grid_train": grid_train,
+        "targets": targets,
+        "runs": {n: [str(r) for r in rs] for n, rs in groups.items()},
+        "wall_s": time.time() - t0,
+    }
+    (out / "table.json").write_text(json.dumps(json_clean(res), indent=2))
+    print(md)
+    print(f"report written to {out} in {time.time() - t0:.0f} s")
+    return res
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m training.report",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        prog="python -m training.report", description=__doc__.split("\n\n")[0]
+    )
+    ap.add_argument(
+        "--config",
+        default=None,
+        help="training config whose env options to use (default: the first run's config.yaml)",
     )
     ap.add_argument(
         "--group",
         nargs="+",
         action="append",
-        required=True,
+        default=[],
         metavar=("NAME", "RUN"),
         help="a label and its run folders (repeatable)",
     )
     ap.add_argument(
         "--baselines",
         nargs="*",
-        default=["expert", "tuned-expert", "zero", "random"],
-        help="baseline policies for the table",
+        default=["expert", "zero", "random"],
+        help="baseline policy specs (default: expert zero random)",
     )
-    ap.add_argument("--episodes", type=int, default=50, help="test episodes")
-    ap.add_argument("--model", default="best_model.zip", help="model file inside each run")
-    ap.add_argument("--out", default="docs/results", help="output folder")
+    ap.add_argument("--episodes", type=int, default=50, help="test episodes (default: 50)")
+    ap.add_argument(
+        "--tune-episodes",
+        type=int,
+        default=20,
+        help="training and validation episodes for the tuned expert (default: 20)",
+    )
+    ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
+    ap.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
     args = ap.parse_args(argv)
-    groups = {g[0]: [Path(p) for p in g[1:]] for g in args.group}
-    first = next(iter(groups.values()))[0]
-    env_opts: dict[str, Any] = json.loads((first / "config.json").read_text())["env"]
-    out = Path(args.out)
-    base = evaluate(
-        args.baselines, env_opts, episodes=args.episodes, out=out / "baselines", progress=False
-    )
-    rows: dict[str, dict[str, tuple[float, float]]] = {}
-    for name, s in base.items():
-        rows[name] = {k: (s[k], 0.0) for k, _ in COLUMNS}
-    for name, runs in groups.items():
-        per = [
-            evaluate(
-                [str(r / args.model)], env_opts, episodes=args.episodes, out=None, progress=False
-            )
-            for r in runs
-        ]
-        vals = [next(iter(p.values())) for p in per]
-        rows[name] = {
-            k: (float(np.nanmean([v[k] for v in vals])), float(np.nanstd([v[k] for v in vals])))
-            for k, _ in COLUMNS
-        }
-        rows[name]["_seeds"] = len(runs)  # type: ignore[assignment]
-    lines = [
-        "| policy | " + " | ".join(c for _, c in COLUMNS) + " |",
-        "|---" * (len(COLUMNS) + 1) + "|",
-    ]
-    for name, r in rows.items():
-        cells = []
-        for k, _ in COLUMNS:
-            mu, sd = r[k]
-            cells.append(_fmt(mu) + (f" ± {_fmt(sd)}" if r.get("_seeds", 1) > 1 else ""))
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    md = "\n".join(lines) + "\n"
-    (out / "table.md").write_text(md)
-    (out / "table.json").write_text(json.dumps(rows, indent=2, default=float))
-    expert = base["expert"]
-    learning_curves(groups, expert, out / "learning_curve.png")
-    print(md)
+    from baselines.evaluate import _one_thread
+
+    _one_thread()
+    try:
+        groups = {g[0]: [Path(p) for p in g[1:]] for g in args.group}
+        if args.config:
+            env_opts = load_config(args.config)["env"]
+        elif groups:
+            from baselines.policies import model_config
+
+            env_opts = model_config(run_model(next(iter(groups.values()))[0], args.model))["env"]
+        else:
+            env_opts = load_config()["env"]
+        report(
+            env_opts,
+            groups,
+            Path(args.out),
+            args.episodes,
+            args.tune_episodes,
+            args.baselines,
+            args.model,
+            config_name=args.config or "",
+        )
+    except ValueError as exc:
+        print(f"error: {exc}")
+        return 2
     return 0
 
 

@@ -37,38 +37,12 @@ POLICY_ID = "shared"
 
 
 # --------------------------------------------------------------------------- options
-def _parse_value(text: str) -> Any:
-    """A YAML scalar or flow value: ``5``, ``0.1``, ``true``, ``null``, ``{q0_range: 5}``."""
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
-def parse_options(items: list[str] | None) -> dict[str, Any]:
-    """``["key=value", "reward.x0=2"]`` -> env options; a dotted key fills a nested dict
-    (``reward.x0=2`` -> ``{"reward": {"x0": 2}}``); values are parsed as YAML."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(f"--option takes key=value, got {item!r}")
-        parts = key.split(".")
-        d = out
-        for p in parts[:-1]:
-            sub = d.setdefault(p, {})
-            if not isinstance(sub, dict):
-                raise ValueError(f"--option {item!r}: {p!r} was already set to a non-dict value")
-            d = sub
-        d[parts[-1]] = _parse_value(value)
-    return out
+from setagg_env.options import parse_options  # noqa: E402 - the one option grammar
 
 
 def env_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of ``parallel_env`` for this run."""
+    """The keyword arguments of ``parallel_env`` for this run (``--option action=gains`` picks
+    the action space, as in ``training.train``)."""
     opts = parse_options(args.option)
     if "scenario" in opts:
         raise ValueError("set the scenario with --scenario, not --option scenario=...")

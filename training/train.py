@@ -20,12 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from baselines.evaluate import SEED_SPLITS, run_episodes, split_seeds
+from baselines.evaluate import SEED_SPLITS, make_policy, run_episodes, split_seeds
 from baselines.policies import ExpertPolicy, SB3Policy
-from setagg_env.batch import EnvConfig
+from setagg_env.formatting import fmt, json_clean
+from setagg_env.options import parse_options
 from setagg_env.vec_env import SetAggVecEnv
 
-from .config import load_config
+from .config import load_config, schema_defaults
 
 
 def linear_schedule(value: float):
@@ -37,119 +38,189 @@ def linear_schedule(value: float):
     return f
 
 
-def make_vec_env(cfg: dict[str, Any], seed: int):
-    """The training VecEnv (VecMonitor on top; residual wrapper when configured)."""
-    from stable_baselines3.common.vec_env import VecMonitor
-
-    venv = SetAggVecEnv(num_envs=cfg["num_envs"], **cfg["env"])
-    venv.seed(SEED_SPLITS["train"] + 10_000 * seed)
-    if cfg["residual"]:
-        venv = ResidualVecEnv(venv)
-    return VecMonitor(venv)
-
-
 try:
     from stable_baselines3.common.vec_env import VecEnvWrapper
 except ImportError:  # pragma: no cover
     VecEnvWrapper = object  # type: ignore[misc,assignment]
 
 
-class ResidualVecEnv(VecEnvWrapper):
-    """Residual mode: the applied action is the expert's plus the policy's correction."""
+class ActionMapVecEnv(VecEnvWrapper):
+    """Applies the ``action=`` map where the env core does not take the option yet: the policy's
+    output → the map's proposed torque → the env (which clips and flags it)."""
 
-    def __init__(self, venv: SetAggVecEnv) -> None:
+    def __init__(self, venv: Any) -> None:
         super().__init__(venv)
-        self.expert = ExpertPolicy(venv)
-        self._obs: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
-        self._obs = self.venv.reset()
-        return self._obs
+        return self.venv.reset()
 
     def step_async(self, actions: np.ndarray) -> None:
-        a = np.clip(self.expert.act_batch(self._obs) + actions, -1.0, 1.0)
-        self.venv.step_async(a)
+        from setagg_env.actions import context_from_core
+
+        b = self.venv.batch
+        a = np.asarray(actions, dtype=np.float64).reshape(b.q.shape)
+        prop = b.action_map.torque(a, context_from_core(b)) / b.tau_max
+        self.venv.step_async(prop.reshape(actions.shape))
 
     def step_wait(self):
-        obs, rew, done, infos = self.venv.step_wait()
-        self._obs = obs
-        return obs, rew, done, infos
+        return self.venv.step_wait()
+
+
+def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
+    """The training VecEnv: every agent of every env one slot, the action map applied, then
+    VecMonitor and (``cfg["normalize"]``) VecNormalize on top."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from baselines.evaluate import _native_action
+    from setagg_env.actions import make_action_map
+
+    env = dict(cfg["env"])
+    spec = None if _native_action() else env.pop("action", None)
+    venv = SetAggVecEnv(num_envs=cfg["num_envs"], **env)
+    venv.seed(SEED_SPLITS["train"] + 10_000 * seed)
+    if not _native_action():
+        venv.batch.action_map = make_action_map(spec, venv.batch.scenario)
+        if not venv.batch.action_map.is_torque:
+            venv = ActionMapVecEnv(venv)
+    venv = VecMonitor(venv)
+    nz = cfg.get("normalize") or {}
+    if normalize and (nz.get("obs") or nz.get("reward")):
+        gamma = cfg[cfg["algo"]]["gamma"]
+        venv = VecNormalize(
+            venv,
+            norm_obs=bool(nz.get("obs")),
+            norm_reward=bool(nz.get("reward")),
+            clip_obs=float(nz.get("clip_obs", 10.0)),
+            gamma=gamma,
+        )
+    return venv
 
 
 def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
-    """A fresh SB3 PPO or SAC model with the config's hyperparameters (learning rate decaying
-    linearly to 0)."""
+    """A fresh SB3 PPO or SAC model with the config's hyperparameters."""
+    import torch as th
     from stable_baselines3 import PPO, SAC
 
     algo = cfg["algo"]
     classes = {"ppo": PPO, "sac": SAC}
     if algo not in classes:
-        raise ValueError(f"--algo must be ppo or sac, got {algo!r}")
+        raise ValueError(f"algo must be ppo or sac, got {algo!r}")
     p = dict(cfg[algo])
     net = p.pop("net_arch")
     lr = p.pop("learning_rate")
+    sched = p.pop("lr_schedule", "linear")
+    act = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}[p.pop("activation", "tanh")]
+    pk: dict[str, Any] = {"net_arch": net, "activation_fn": act}
+    if algo == "ppo":
+        pk["log_std_init"] = p.pop("log_std_init", 0.0)
+        if not p.get("use_sde"):
+            p.pop("sde_sample_freq", None)
     return classes[algo](
         "MlpPolicy",
         venv,
-        learning_rate=linear_schedule(lr),
+        learning_rate=linear_schedule(lr) if sched == "linear" else lr,
         seed=seed,
         verbose=0,
         tensorboard_log=tb,
         device="cpu",
-        policy_kwargs={"net_arch": net},
+        policy_kwargs=pk,
         **p,
     )
 
 
-def _callback(
-    cfg: dict[str, Any], out: Path, env_opts: dict[str, Any], n_slots: int, residual: bool
-):
+def _normalizer(model: Any) -> Any:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    e = model.get_env()
+    while e is not None and not isinstance(e, VecNormalize):
+        e = getattr(e, "venv", None)
+    return e
+
+
+def save_model(model: Any, folder: Path, name: str, cfg: dict[str, Any]) -> Path:
+    """``folder/name.zip`` plus, for ``model``/``best_model``, ``vecnormalize.pkl`` (the
+    observation statistics at save time) and ``config.yaml`` beside it."""
+    import yaml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(folder / f"{name}.zip")
+    vn = _normalizer(model)
+    if vn is not None:
+        pkl = "vecnormalize.pkl" if name == "model" else f"{name}.vecnormalize.pkl"
+        vn.save(str(folder / pkl))
+    (folder / "config.yaml").write_text(yaml.safe_dump(json_clean(cfg), sort_keys=False))
+    return folder / f"{name}.zip"
+
+
+def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
+    env_opts = cfg["env"]
     seeds = split_seeds("validation", cfg["eval_episodes"])
     every = max(1, cfg["eval_every"] // n_slots)
-    holder = SetAggVecEnv(num_envs=1, **env_opts)
+    limit = cfg.get("time_limit_s")
 
     class EvalVsExpert(BaseCallback):
-        """Periodic validation of the policy next to the expert; keeps the best model."""
+        """Periodic validation (deterministic and, optionally, stochastic) next to the expert;
+        keeps the best deterministic model (success, then time to ε) in ``best/``."""
 
         def _on_training_start(self) -> None:
             self.t0 = time.time()
             self.best: tuple[float, float] | None = None
             self.rows: list[dict[str, float]] = []
-            self.expert = run_episodes(ExpertPolicy(holder), seeds, env_opts).summary()
+            self.expert = run_episodes(make_policy("expert", env_opts), seeds, env_opts).summary()
             print(
                 f"expert on validation seeds: success {self.expert['success_rate']:.2f}, "
-                f"time to eps {self.expert['time_to_eps_mean']:.2f} s"
+                f"time to eps {fmt(self.expert['time_to_eps_mean'])} s",
+                flush=True,
             )
             self._evaluate()
 
+        def _policy(self, deterministic: bool) -> SB3Policy:
+            vn = _normalizer(self.model)
+            return SB3Policy(self.model, deterministic=deterministic, normalizer=vn)
+
         def _evaluate(self) -> None:
-            pol = SB3Policy(self.model, env=holder, residual=residual)
-            s = run_episodes(pol, seeds, env_opts).summary()
+            t_eval = time.time()
+            s = run_episodes(self._policy(True), seeds, env_opts).summary()
             row = {"timesteps": int(self.num_timesteps), "wall_s": time.time() - self.t0, **s}
+            if cfg["eval_stochastic"]:
+                st = run_episodes(self._policy(False), seeds, env_opts).summary()
+                row.update({f"stoch_{k}": v for k, v in st.items()})
+            row["eval_s"] = time.time() - t_eval
             self.rows.append(row)
-            for k in ("success_rate", "time_to_eps_mean", "final_dist_mean", "return_mean"):
+            for k in ("success_rate", "time_to_eps_mean", "final_dist_mean", "energy_mean"):
                 self.logger.record(f"eval/{k}", s[k])
-                self.logger.record(f"expert/{k}", self.expert[k])
-            tte = s["time_to_eps_mean"] if np.isfinite(s["time_to_eps_mean"]) else 1e9
-            key = (s["success_rate"], -tte)
+            key = (
+                s["success_rate"],
+                -(s["time_to_eps_mean"] if np.isfinite(s["time_to_eps_mean"]) else 1e9),
+            )
             if self.best is None or key > self.best:
                 self.best = key
-                self.model.save(out / "best_model.zip")
+                save_model(self.model, out / "best", "model", {**cfg, "seed": seed})
             with open(out / "eval.csv", "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(self.rows[0]))
+                w = csv.DictWriter(f, fieldnames=list(self.rows[-1]))
                 w.writeheader()
                 w.writerows(self.rows)
+            extra = ""
+            if cfg["eval_stochastic"]:
+                extra = (
+                    f" | stochastic: success {row['stoch_success_rate']:.2f}, time to eps "
+                    f"{fmt(row['stoch_time_to_eps_mean'])} s"
+                )
             print(
                 f"[{row['wall_s']:6.0f}s] {self.num_timesteps:>10d} agent-steps: success "
-                f"{s['success_rate']:.2f}, time to eps {s['time_to_eps_mean']:.2f} s, "
-                f"final dist {s['final_dist_mean']:.3g}"
+                f"{s['success_rate']:.2f}, time to eps {fmt(s['time_to_eps_mean'])} s, "
+                f"energy {fmt(s['energy_mean'])}, final dist {fmt(s['final_dist_mean'])}{extra}",
+                flush=True,
             )
 
         def _on_step(self) -> bool:
             if self.n_calls % every == 0:
                 self._evaluate()
+            if limit is not None and time.time() - self.t0 > limit:
+                print(f"time limit {limit:g} s reached at {self.num_timesteps} agent-steps")
+                return False
             return True
 
     return EvalVsExpert()
@@ -163,12 +234,16 @@ def train(
     progress: bool = True,
     threads: int = 1,
 ) -> Path:
-    """Train, evaluate periodically, save ``model.zip``, ``best_model.zip``, ``config.json``."""
+    """Train, evaluate periodically; write ``model.zip`` (final) and ``best/`` (the model folder
+    selected on validation: ``model.zip``, ``vecnormalize.pkl``, ``config.yaml``), ``eval.csv``
+    and ``train_info.json``."""
     import torch as th
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     th.set_num_threads(threads)
-    EnvConfig.from_options(**cfg["env"])  # validate before any work
+    from baselines.evaluate import make_core
+
+    make_core(cfg["env"], 1)  # validate the env options (action= included) before any work
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
     venv = make_vec_env(cfg, seed)
@@ -186,9 +261,17 @@ def train(
 
         model = load_sb3(resume)
         model.set_env(venv)
+        pkl = Path(resume).with_name("vecnormalize.pkl")
+        vn = _normalizer(model)
+        if vn is not None and pkl.is_file():  # continue from the saved statistics
+            from baselines.policies import load_normalizer
+
+            saved = load_normalizer(pkl)
+            vn.obs_rms, vn.ret_rms = saved.obs_rms, saved.ret_rms
     else:
         model = build_model(cfg, venv, seed, tb)
-        if cfg["bc_episodes"] > 0 and not cfg["residual"]:
+        torque = (cfg["env"].get("action") or "torque") in ("torque", {"type": "torque"})
+        if cfg["bc_episodes"] > 0 and torque:
             from .imitation import action_error, behaviour_clone, collect_demos
 
             demo_seeds = split_seeds("train", cfg["bc_episodes"], offset=500_000 + 1000 * seed)
@@ -207,7 +290,7 @@ def train(
             if cfg["dagger_rounds"] > 0:
                 from .imitation import dagger
 
-                teacher = ExpertPolicy(SetAggVecEnv(num_envs=1, **cfg["env"]))
+                teacher = ExpertPolicy(make_core({**cfg["env"], "action": "torque"}, 1))
                 dagger(
                     model,
                     teacher,
@@ -232,16 +315,9 @@ def train(
                 f"behaviour cloning + {cfg['dagger_rounds']} DAgger round(s): held-out action MSE {before:.4f} -> {after:.4f} "
                 f"({len(demos['act'])} samples, {time.time() - t_start:.0f} s)"
             )
-        elif cfg["residual"] and hasattr(model.policy, "action_net"):
-            import torch as th
-
-            with th.no_grad():  # start as the expert: zero correction
-                model.policy.action_net.weight.zero_()
-                model.policy.action_net.bias.zero_()
-                model.policy.log_std.fill_(cfg["bc_log_std"])
     cbs = CallbackList(
         [
-            _callback(cfg, out, cfg["env"], n_slots, cfg["residual"]),
+            _callback(cfg, out, n_slots, seed),
             CheckpointCallback(
                 save_freq=max(1, cfg["eval_every"] // n_slots),
                 save_path=str(out / "checkpoints"),
@@ -257,88 +333,94 @@ def train(
         reset_num_timesteps=not resume,
         tb_log_name=cfg["algo"],
     )
-    model.save(out / "model.zip")
+    save_model(model, out, "model", {**cfg, "seed": seed})
     info["wall_s"] = time.time() - t_start
     info["timesteps"] = int(model.num_timesteps)
     (out / "train_info.json").write_text(json.dumps(info, indent=2))
     print(
-        f"done in {info['wall_s']:.0f} s: {out / 'model.zip'} (best on validation: {out / 'best_model.zip'})"
+        f"done in {info['wall_s']:.0f} s: {out / 'model.zip'} (best on validation: {out / 'best'})"
     )
     return out / "model.zip"
 
 
 def main(argv: list[str] | None = None) -> int:
+    d = schema_defaults()
     ap = argparse.ArgumentParser(
         prog="python -m training.train",
         description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog="Defaults shown are training/configs/default.yaml's; --config and --option "
+        "override them (the command line last).",
+    )
+    ap.add_argument("--config", default=None, help="YAML file over the default config")
+    ap.add_argument("--algo", choices=["ppo", "sac"], default=None, help=f"(default: {d['algo']})")
+    ap.add_argument(
+        "--scenario", default=None, help=f"scenario name or file (default: {d['env']['scenario']})"
     )
     ap.add_argument(
-        "--algo", choices=["ppo", "sac"], default=None, help="RL algorithm (config default: ppo)"
+        "--timesteps", type=int, default=None, help=f"agent-steps (default: {d['timesteps']})"
     )
     ap.add_argument(
-        "--scenario", default=None, help="scenario name or .yaml/.toml (config default: fixed)"
+        "--num-envs", type=int, default=None, help=f"parallel envs (default: {d['num_envs']})"
     )
     ap.add_argument(
-        "--config", default=None, help="YAML file overriding training/configs/default.yaml"
+        "--seed",
+        type=int,
+        default=0,
+        help="training seed: picks the training-seed block (default: 0)",
     )
-    ap.add_argument(
-        "--timesteps", type=int, default=None, help="agent-steps to train (config default: 2000000)"
-    )
-    ap.add_argument(
-        "--num-envs", type=int, default=None, help="parallel environments (config default: 16)"
-    )
-    ap.add_argument(
-        "--seed", type=int, default=0, help="training seed (picks the training-seed block)"
-    )
-    ap.add_argument("--out", default="runs/train", help="output folder")
+    ap.add_argument("--out", default="runs/train", help="output folder (default: runs/train)")
     ap.add_argument(
         "--bc-episodes",
         type=int,
         default=None,
-        help="expert episodes for the imitation warm start; 0 = none (config default: 32)",
+        help=f"expert episodes for an imitation warm start, torque space only (default: {d['bc_episodes']})",
     )
     ap.add_argument(
         "--dagger-rounds",
         type=int,
         default=None,
-        help="DAgger rounds after cloning (config default: 1)",
-    )
-    ap.add_argument(
-        "--residual",
-        action="store_true",
-        help="learn a correction added to the expert's action (labelled residual)",
+        help=f"DAgger rounds after cloning (default: {d['dagger_rounds']})",
     )
     ap.add_argument(
         "--eval-every",
         type=int,
         default=None,
-        help="agent-steps between validation evaluations (config default: 250000)",
+        help=f"agent-steps between validation evaluations (default: {d['eval_every']})",
     )
     ap.add_argument(
         "--eval-episodes",
         type=int,
         default=None,
-        help="validation episodes per evaluation (config default: 16)",
+        help=f"validation episodes per evaluation (default: {d['eval_episodes']})",
+    )
+    ap.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help=f"seconds of training before a clean stop (default: {d['time_limit_s']})",
     )
     ap.add_argument(
         "--option",
         action="append",
         default=[],
-        help="env option key=value (YAML value), repeatable",
+        help="env option key=value (YAML value; dotted keys nest: action.type=gains), repeatable",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        help="training config key=value (dotted: ppo.learning_rate=1e-4), repeatable",
     )
     ap.add_argument("--resume", default=None, help="checkpoint .zip to continue training from")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
     ap.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = ap.parse_args(argv)
     try:
-        from baselines.evaluate import _parse_options
-
-        env_over = _parse_options(args.option)
+        env_over = parse_options(args.option)
         if args.scenario:
             env_over["scenario"] = args.scenario
-        cfg = load_config(
-            args.config,
+        sets = parse_options(args.set, flag="--set")
+        flags = dict(
             algo=args.algo,
             timesteps=args.timesteps,
             num_envs=args.num_envs,
@@ -346,9 +428,12 @@ def main(argv: list[str] | None = None) -> int:
             dagger_rounds=args.dagger_rounds,
             eval_every=args.eval_every,
             eval_episodes=args.eval_episodes,
-            residual=True if args.residual else None,
-            env=env_over,
+            time_limit_s=args.time_limit,
         )
+        over = {**sets, **{k: v for k, v in flags.items() if v is not None}}
+        if env_over:
+            over["env"] = {**(sets.get("env") or {}), **env_over}
+        cfg = load_config(args.config, **over)
         train(
             cfg,
             Path(args.out),

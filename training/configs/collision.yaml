@@ -11,3 +11,4 @@ env:
   max_cycles: 1500       # 30 s
   tau_max: 50.0
   eps: 2.5
+  action: {type: gains}  # control3's own gains (k, position gain) per agent

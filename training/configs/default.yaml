@@ -1,24 +1,19 @@
-# The shipped default (randomized `fixed`): imitation warm start, then PPO fine-tuning.
-# 1. behaviour cloning of the paper's expert (control1, k = 1) on normalized actions, with the
-#    action error weighted relative to the expert's torque (the end game needs precision where
-#    the torque is tiny) and the value head fitted to the demonstrations' returns;
-# 2. three DAgger rounds (the clone's own states labelled by the expert) against compounding error;
-# 3. PPO with a small, linearly decaying learning rate, a KL stop and small exploration noise
-#    (the prototype's naive fine-tuning collapsed without them), reward with a log-distance
-#    precision term and a success bonus; the checkpoint is selected on validation seeds.
+# The shipped default (randomized `fixed`): PPO from scratch in the "gains" action space.
+# Each agent's action schedules its own gains of the model-based law control2 around
+# k0 = 2, position gain g0 = 2 (k = 2·3^a0, g = 2·4^a1; a = 0 is control2 k = 2, g = 2, a point
+# of the analytic front), so exploration noise moves gains, not torques, and precision comes
+# from the law. Fast shape (issue 14): 64x64 tanh nets, 64 envs x 8 agents, n_steps 128,
+# batch 8192, 4 epochs; observation normalization saved with the model; gamma 0.995 (a ~10 s
+# horizon of a 40 s episode); deterministic and stochastic validation at every eval step.
 algo: ppo
-residual: false
-bc_episodes: 32          # expert episodes for the imitation warm start (0 = no warm start)
-bc_epochs: 20
-bc_lr: 0.001
-bc_log_std: -3.0         # exploration noise after cloning (std e^-3 = 0.05 of the normalized action)
-dagger_rounds: 3
-dagger_episodes: 16
-dagger_epochs: 8
-num_envs: 16
-timesteps: 2000000       # agent-steps (each of the num_envs x n slots counts)
-eval_every: 250000       # agent-steps between validation evaluations
+bc_episodes: 0
+dagger_rounds: 0
+num_envs: 64
+timesteps: 20000000      # agent-steps (each of the num_envs x n slots counts)
+time_limit_s: 840        # stop cleanly after 14 min of training (the 15-minute budget)
+eval_every: 2000000      # agent-steps between validation evaluations
 eval_episodes: 16
+eval_stochastic: true
 env:
   scenario: fixed
   randomize: {q0_range: 10.0, set_shift: 2.0}
@@ -28,19 +23,26 @@ env:
   tau_max: 20.0
   eps: 0.05
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.01, collision: 10.0, success: 2.0, global_mix: 0.0}
+  action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
+normalize: {obs: true, reward: false, clip_obs: 10.0}
 ppo:
-  learning_rate: 0.00003 # decays linearly to 0
-  n_steps: 256
-  batch_size: 4096
-  n_epochs: 5
-  gamma: 0.99
+  learning_rate: 0.0003  # decays linearly to 0
+  lr_schedule: linear
+  n_steps: 128
+  batch_size: 8192
+  n_epochs: 4
+  gamma: 0.995
   gae_lambda: 0.95
-  clip_range: 0.05
-  target_kl: 0.01
+  clip_range: 0.2
+  target_kl: null
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  net_arch: [256, 256]
+  net_arch: [64, 64]
+  activation: tanh
+  log_std_init: -0.5
+  use_sde: false
+  sde_sample_freq: -1
 sac:
   learning_rate: 0.0003
   buffer_size: 1000000
@@ -48,4 +50,6 @@ sac:
   learning_starts: 10000
   train_freq: 1
   gradient_steps: 1
+  gamma: 0.995
   net_arch: [256, 256]
+  activation: relu

@@ -1,4 +1,3 @@
-# PPO without the imitation warm start (the ablation in the README): standard PPO settings.
-bc_episodes: 0
-dagger_rounds: 0
-ppo: {learning_rate: 0.0003, clip_range: 0.2, target_kl: null}
+# Raw-torque PPO from scratch (the README's ablation), in the fast shape of the default.
+env: {action: torque}
+ppo: {log_std_init: 0.0}
