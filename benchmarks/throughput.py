@@ -13,8 +13,9 @@ Records: ``{"name", "n_agents", "num_envs", "threads", "agent_steps_per_s", ...}
 ``core-fixed`` (control1, RK4 with the law at every stage, dt = 0.01: ``Core.step_law``),
 ``core-collision`` (control3 on 8 agents of collision-complete, with its step-size control),
 ``parallel_env`` (PettingZoo, one env, dict API, random actions), ``vec_env`` (SB3 VecEnv,
-E = 64), ``mpe2`` (simple_spread_v3, N = 8, continuous), ``vmas`` (simple_spread, 8 agents, CPU),
-plus ``ppo_split`` (a short SB3 PPO run on the vec env: time in ``env.step`` vs the rest).
+E = 64), ``mpe2`` (simple_spread_v4, or v3 before mpe2 1.2; N = 8, continuous), ``vmas`` (simple_spread, 8 agents, CPU),
+plus ``train`` (end-to-end SB3 PPO training with the shipped config: agent-steps/s and the
+env / rest-of-rollout / update shares).
 Extra fields: ``cpu_agent_steps_per_s`` (by process CPU time: less sensitive to a loaded
 machine), ``peak_rss_mb``, ``substeps_per_step`` (collision).
 
@@ -176,9 +177,13 @@ def bench_vec_env(E: int, seconds: float) -> dict[str, Any]:
 
 def bench_mpe2(seconds: float) -> dict[str, Any]:
     import numpy as np
-    from mpe2 import simple_spread_v3
 
-    env = simple_spread_v3.parallel_env(N=8, continuous_actions=True)
+    try:  # mpe2 1.2 renamed simple_spread_v3 to simple_spread_v4
+        from mpe2 import simple_spread_v4 as simple_spread
+    except ImportError:
+        from mpe2 import simple_spread_v3 as simple_spread
+
+    env = simple_spread.parallel_env(N=8, continuous_actions=True)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = env.action_space(env.agents[0]).shape
@@ -209,65 +214,66 @@ def bench_vmas(E: int, seconds: float) -> dict[str, Any]:
     return {"n_agents": 8, "num_envs": E, **_timed(step, E * 8, seconds)}
 
 
-def bench_ppo_split(E: int, n_steps: int, iterations: int) -> dict[str, Any]:
-    """A short SB3 PPO run on the vec env with the shipped training config
-    (``training/configs/default.yaml``: its env options and PPO settings, ``n_steps`` shortened):
-    seconds in ``env.step`` (step_async + step_wait, resets included) vs the rollout's policy
-    forward passes and the update (``train``). The env is stepped once before the clock, as every
-    other row is warmed up (numba loads its cached kernels on the first call)."""
-    import numpy as np
+def bench_train(iterations: int, config: str | None = None) -> dict[str, Any]:
+    """End-to-end SB3 PPO training with a shipped config (default
+    ``training/configs/default.yaml``: its env, action map, VecNormalize, nets and PPO shape):
+    agent-steps/s over ``iterations`` rollout + update cycles, split into env (the vec env's
+    ``step_wait`` and resets, plus the action map), the rest of the rollout (policy forward
+    passes, VecNormalize, the buffer) and the update (``train``). Warmed up by one cycle."""
     import torch
 
-    from setagg_env.vec_env import SetAggVecEnv
     from training.config import load_config
-    from training.train import build_model
+    from training.train import build_model, make_vec_env
 
-    cfg = load_config()
-    cfg["ppo"]["n_steps"] = n_steps
-    venv = SetAggVecEnv(num_envs=E, **cfg["env"])
-    venv.reset()
-    venv.step(np.zeros((venv.num_envs,) + venv.action_space.shape, dtype=np.float32))
-    clock = {"env": 0.0, "train": 0.0}
-    orig_wait, orig_reset = venv.step_wait, venv.reset
-
-    def step_wait():
-        t0 = time.perf_counter()
-        try:
-            return orig_wait()
-        finally:
-            clock["env"] += time.perf_counter() - t0
-
-    def reset():
-        t0 = time.perf_counter()
-        try:
-            return orig_reset()
-        finally:
-            clock["env"] += time.perf_counter() - t0
-
-    venv.step_wait, venv.reset = step_wait, reset
+    cfg = load_config(config)
+    torch.set_num_threads(int(os.environ.get("TORCH_NUM_THREADS", "1")))
+    venv = make_vec_env(cfg, 0)
     model = build_model(cfg, venv, seed=0, tb=None)
-    orig_train = model.train
+    clock = {"env": 0.0, "rollout": 0.0, "train": 0.0}
 
-    def train():
-        t0 = time.perf_counter()
-        orig_train()
-        clock["train"] += time.perf_counter() - t0
+    def timed(obj: Any, meth: str, key: str) -> None:
+        orig = getattr(obj, meth)
 
-    model.train = train
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=iterations * n_steps * venv.num_envs)
-    total = time.perf_counter() - t0
-    steps = iterations * n_steps * venv.num_envs
+        def f(*a: Any, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return orig(*a, **k)
+            finally:
+                clock[key] += time.perf_counter() - t0
+
+        setattr(obj, meth, f)
+
+    e = venv
+    while hasattr(e, "venv"):
+        if type(e).__name__ == "ActionMapVecEnv":
+            timed(e, "step_async", "env")
+        e = e.venv
+    timed(e, "step_wait", "env")
+    timed(e, "reset", "env")
+    timed(model, "collect_rollouts", "rollout")
+    timed(model, "train", "train")
+    per_iter = cfg["ppo"]["n_steps"] * venv.num_envs
+    model.learn(total_timesteps=per_iter)  # warm-up: numba loads, torch allocates
+    for k in clock:
+        clock[k] = 0.0
+    t0, c0 = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=iterations * per_iter, reset_num_timesteps=False)
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    steps = iterations * per_iter
     return {
-        "n_agents": venv.n_agents,
-        "num_envs": E,
+        "n_agents": venv.num_envs // cfg["num_envs"],
+        "num_envs": cfg["num_envs"],
         "agent_steps_per_s": steps / total,
+        "config": config or "training/configs/default.yaml",
         "env_s": clock["env"],
+        "rollout_s": clock["rollout"],
         "train_s": clock["train"],
         "total_s": total,
-        "env_frac_of_total": clock["env"] / total,
-        "env_frac_of_train": clock["env"] / max(clock["train"], 1e-9),
+        "env_share": clock["env"] / total,
+        "rollout_share": (clock["rollout"] - clock["env"]) / total,
+        "update_share": clock["train"] / total,
         "torch_threads": torch.get_num_threads(),
+        "cpu_agent_steps_per_s": steps / max(cpu, 1e-9),
     }
 
 
@@ -285,8 +291,8 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
         rec = bench_mpe2(seconds)
     elif name == "vmas":
         rec = bench_vmas(spec["num_envs"], seconds)
-    elif name == "ppo_split":
-        rec = bench_ppo_split(spec["num_envs"], spec.get("n_steps", 64), spec.get("iterations", 3))
+    elif name == "train":
+        rec = bench_train(spec.get("iterations", 3), spec.get("config"))
     else:
         raise ValueError(f"unknown benchmark {name!r}")
     rec = {"name": name, "threads": spec["threads"], **rec, "peak_rss_mb": peak_rss_mb()}
@@ -340,9 +346,7 @@ def plan(args) -> list[dict[str, Any]]:
     for E in (1, 1024):
         for th in threads if E > 1 else [1]:
             specs.append({"name": "vmas", "num_envs": E, "threads": th, "seconds": s})
-    specs.append(
-        {"name": "ppo_split", "num_envs": 64, "threads": allc, "seconds": s, "n_steps": 64}
-    )
+    specs.append({"name": "train", "num_envs": 64, "threads": 1, "seconds": s, "iterations": 3})
     if args.numpy:
         for name, E in (("core-fixed", 1), ("core-fixed", 1024), ("core-collision", 64)):
             specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})
@@ -374,7 +378,7 @@ def table(recs: list[dict[str, Any]]) -> str:
         if "error" in r:
             rows.append(f"{r['name']:<15}{'':>5}{r.get('num_envs', ''):>6}  error: {r['error']}")
             continue
-        if r["name"] == "ppo_split":
+        if r["name"] == "train":
             continue
         rate = r["agent_steps_per_s"]
         x_mpe = f"{rate / mpe['agent_steps_per_s']:.1f}" if mpe else "-"
@@ -393,12 +397,13 @@ def table(recs: list[dict[str, Any]]) -> str:
             f"{x_mpe:>9}{x_vmas:>9}  {note}"
         )
     for r in recs:
-        if r["name"] == "ppo_split" and "error" not in r:
+        if r["name"] == "train" and "error" not in r:
             rows.append(
-                f"\nSB3 PPO on vec_env (E={r['num_envs']}, n={r['n_agents']}, torch threads "
-                f"{r['torch_threads']}): env.step {r['env_s']:.2f} s, train {r['train_s']:.2f} s, "
-                f"total {r['total_s']:.2f} s -> env = {100 * r['env_frac_of_total']:.1f}% of "
-                f"total, {100 * r['env_frac_of_train']:.1f}% of the PPO update time"
+                f"\nend-to-end training ({r['config']}, E={r['num_envs']}, n={r['n_agents']}, "
+                f"torch threads {r['torch_threads']}): {_fmt(r['agent_steps_per_s'])} agent-steps/s"
+                f"; env {100 * r['env_share']:.0f}%, rest of rollout "
+                f"{100 * r['rollout_share']:.0f}%, update {100 * r['update_share']:.0f}% of "
+                f"{r['total_s']:.1f} s"
             )
     rows.append(
         "\nx MPE2 / x VMAS: ratio of agent-steps/s to MPE2 simple_spread (one env) and to VMAS "

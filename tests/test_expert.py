@@ -88,7 +88,8 @@ def test_expert_from_observations_equals_full_state_law(scenario, opts, tau_max)
         np.testing.assert_array_equal(o, o64.astype(np.float32))  # o is what the env returned
         a64 = np.clip(pol.tau_batch(o64) / b.tau_max, -1, 1)
         np.testing.assert_allclose(a64, ref, atol=1e-6, rtol=0)
-        np.testing.assert_allclose(pol.act_batch(o64), ref, atol=1e-6, rtol=0)
+        # the expert hands the env its raw proposal; clipped, it is the law's applied action
+        np.testing.assert_allclose(np.clip(pol.act_batch(o64), -1, 1), ref, atol=1e-6, rtol=0)
         tau_full = b.law(b.q, b.qd, b.offset(b.q), b.adjacency(), b.model)[0]
         scale = 1.0 + np.abs(tau_full).max()
         assert (

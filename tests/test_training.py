@@ -1,24 +1,32 @@
-"""A tiny training run writes a model that loads and evaluates; imitation lowers action error."""
+"""A tiny training run writes a model folder (model, normalization, config) that loads and
+evaluates; imitation lowers action error; the config schema coerces or refuses at load."""
 
 import json
 
 import numpy as np
+import pytest
 
-from baselines.evaluate import evaluate, run_episodes, split_seeds
-from baselines.policies import ExpertPolicy, SB3Policy
-from training.config import load_config
+from baselines.evaluate import evaluate, make_core, make_policy, split_seeds
+from baselines.policies import ExpertPolicy
+from training.config import load_config, schema_defaults
 from training.imitation import action_error, behaviour_clone, collect_demos
-from training.train import build_model, make_vec_env, train
+from training.train import build_model, main, make_vec_env, train
 
-ENV = dict(scenario="fixed", randomize={"q0_range": 5.0}, max_cycles=40)
+ENV = dict(scenario="fixed", randomize={"q0_range": 5.0}, max_cycles=40, action="torque")
 
 
 def _cfg(**kw):
+    env = kw.pop("env", ENV)
     cfg = load_config(
-        timesteps=2048, num_envs=2, bc_episodes=2, eval_every=1024, eval_episodes=2, env=ENV
+        timesteps=2048,
+        num_envs=2,
+        bc_episodes=2,
+        eval_every=1024,
+        eval_episodes=2,
+        env=env,
+        ppo=dict(n_steps=64, batch_size=256, n_epochs=1),
+        bc_epochs=2,
     )
-    cfg["ppo"].update(n_steps=64, batch_size=256, n_epochs=1)
-    cfg["bc_epochs"] = 2
     cfg.update(kw)
     return cfg
 
@@ -26,7 +34,8 @@ def _cfg(**kw):
 def test_tiny_training_run_writes_model_that_evaluates(tmp_path):
     out = tmp_path / "run"
     path = train(_cfg(), out, seed=0, progress=False)
-    assert path.is_file() and (out / "best_model.zip").is_file() and (out / "eval.csv").is_file()
+    assert path.is_file() and (out / "best" / "model.zip").is_file()
+    assert (out / "eval.csv").is_file() and (out / "vecnormalize.pkl").is_file()
     info = json.loads((out / "train_info.json").read_text())
     assert info["bc"]["heldout_action_mse_after"] < info["bc"]["heldout_action_mse_before"]
     res = evaluate(["expert", str(path)], ENV, episodes=3, out=tmp_path / "eval", progress=False)
@@ -51,17 +60,83 @@ def test_imitation_lowers_action_error_on_heldout_states():
     assert after < 0.5 * before
 
 
-def test_residual_zero_correction_is_the_expert(tmp_path):
-    cfg = _cfg(residual=True, timesteps=1024)
-    path = train(cfg, tmp_path / "res", seed=0, progress=False)
-    from baselines.evaluate import _BatchHolder
+def test_gains_model_folder_loads_with_its_normalization(tmp_path):
+    """A run in the gains space writes best/ = model.zip + vecnormalize.pkl + config.yaml;
+    make_policy loads the folder with its statistics and acts in the gains space it was trained
+    in (its config's env.action), next to the expert acting in the torque space."""
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    out = tmp_path / "g"
+    train(_cfg(env=env, bc_episodes=0, timesteps=1024), out, seed=0, progress=False)
+    folder = out / "best"
+    assert {p.name for p in folder.iterdir()} >= {"model.zip", "vecnormalize.pkl", "config.yaml"}
+    pol = make_policy(str(folder), ENV)
+    assert pol.normalizer is not None and pol.env_action == env["action"]
+    o = np.ones((3, make_core(ENV, 1).layout.size), np.float32)
+    raw = pol.model.predict(o, deterministic=True)[0]
+    normed = pol.model.predict(pol.normalizer.normalize_obs(o), deterministic=True)[0]
+    np.testing.assert_allclose(pol.act_batch(o), np.clip(normed, -1, 1))
+    assert not np.allclose(raw, normed) or np.allclose(pol.normalizer.obs_rms.var, 1)
+    res = evaluate(["expert", str(folder)], ENV, episodes=2, out=None, progress=False)
+    assert set(res) == {"expert", "g/best"}
 
-    holder = _BatchHolder(ENV)
-    seeds = split_seeds("test", 3)
-    pol = SB3Policy(str(path), env=holder, residual=True)
-    e = run_episodes(ExpertPolicy(holder), seeds, ENV).final_dist
-    r = run_episodes(pol, seeds, ENV).final_dist
-    assert np.all(np.isfinite(r)) and r.shape == e.shape
+
+def test_gains_vec_env_at_zero_action_is_the_base_law():
+    """The training VecEnv in the gains space, fed zeros, steps exactly as the torque VecEnv fed
+    the base law's raw proposal (the env clips it)."""
+    law = {"law": "control2", "k": 2, "position_gain": 2}
+    cfg_g = _cfg(env={**ENV, "action": {"type": "gains", **law}})
+    cfg_t = _cfg(env=ENV)
+    vg, vt = make_vec_env(cfg_g, 0, normalize=False), make_vec_env(cfg_t, 0, normalize=False)
+    og, ot = vg.reset(), vt.reset()
+    expert = ExpertPolicy(make_core(ENV, 1), law="control2", k=2, position_gain=2)
+    for _ in range(5):
+        og, rg, _, _ = vg.step(np.zeros((vg.num_envs, 2), np.float32))
+        ot, rt, _, _ = vt.step(expert.act_batch(ot))
+        np.testing.assert_allclose(og, ot, atol=1e-4)
+        np.testing.assert_allclose(rg, rt, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("over", "match"),
+    [
+        ({"ppo": {"learning_rate": "fast"}}, "ppo.learning_rate must be a finite number"),
+        ({"timesteps": 1.5}, "timesteps must be an integer"),
+        ({"eval_stochastic": 1}, "eval_stochastic must be true or false"),
+        ({"ppo": {"lerning_rate": 1}}, r"unknown config key\(s\) \['ppo.lerning_rate'\]"),
+        ({"residual": True}, "action: residual"),
+        ({"algo": "dqn"}, "algo must be ppo or sac"),
+        ({"ppo": {"net_arch": [64, "x"]}}, r"ppo.net_arch\[1\] must be an integer"),
+    ],
+)
+def test_config_schema_refuses_naming_the_key(over, match):
+    with pytest.raises(ValueError, match=match):
+        load_config(**over)
+
+
+def test_config_schema_coerces_yaml_numbers(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("timesteps: 2e6\nppo: {learning_rate: 3e-5, gamma: 1}\nenv: {dt: 0.02}\n")
+    cfg = load_config(f)
+    assert cfg["timesteps"] == 2_000_000 and isinstance(cfg["timesteps"], int)
+    assert cfg["ppo"]["learning_rate"] == 3e-5 and isinstance(cfg["ppo"]["gamma"], float)
+    assert cfg["env"]["dt"] == 0.02 and cfg["env"]["scenario"] == "fixed"  # env merged
+    assert cfg["ppo"]["n_steps"] == schema_defaults()["ppo"]["n_steps"]
+
+
+def test_help_shows_one_default_per_option_the_configs(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    d = schema_defaults()
+    assert f"(default: {d['timesteps']})" in text
+    assert f"(default: {d['dagger_rounds']})" in text
+    for line in text.split("  --")[1:]:
+        assert line.count("default") <= 1, line
+
+
+def test_train_cli_refuses_bad_option(capsys):
+    assert main(["--option", "dt=[1,", "--out", "/nonexistent/x"]) == 2
+    assert "dt" in capsys.readouterr().out
 
 
 def test_seed_splits_disjoint():

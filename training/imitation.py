@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from baselines.evaluate import make_core
 from baselines.policies import ExpertPolicy
-from setagg_env.batch import BatchCore, EnvConfig
 
 
 def collect_demos(
@@ -17,7 +17,7 @@ def collect_demos(
 ) -> dict[str, np.ndarray]:
     """Expert rollouts on one env per seed (all at once): flattened ``obs (N, d)``,
     ``act (N, m)`` (normalized) and discounted returns ``ret (N,)`` per agent."""
-    b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+    b = make_core({**env_options, "action": "torque"}, num_envs=len(seeds))
     b.reset(seeds=list(seeds))
     expert = ExpertPolicy(b)
     obs_l, act_l, rew_l = [], [], []
@@ -139,7 +139,7 @@ def dagger(
     data = {k: v for k, v in demos.items() if k in ("obs", "act")}
     rng = np.random.default_rng(seed)
     for r in range(rounds):
-        b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+        b = make_core({**env_options, "action": "torque"}, num_envs=len(seeds))
         b.reset(seeds=[s + 7919 * r for s in seeds])
         student = SB3Policy(model)
         obs = b.observe()

@@ -10,6 +10,7 @@ timesteps: 2000000
 time_limit_s: null
 eval_every: 250000
 env: {action: torque}
+normalize: {obs: false}   # the clone is fitted on raw observations
 ppo:
   learning_rate: 0.00003
   n_steps: 256
