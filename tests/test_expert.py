@@ -165,7 +165,9 @@ def test_expert_reaches_x0(scenario, dt, substeps, T, tau_max):
     # distance to X_0 trends down: each later third of the run ends no farther than the earlier
     marks = d[[steps // 3 - 1, 2 * steps // 3 - 1, steps - 1]]
     assert marks[0] >= marks[1] >= marks[2], marks
-    assert not any(_max(i, "clipped") for i in infos)
+    # the expert hands the env its raw proposal: flagged where it leaves the torque box
+    # (tau_max = 20 saturates early), never with the unbounded torque
+    assert any(_max(i, "clipped") for i in infos) == (tau_max != BIG_TAU)
 
 
 def test_expert_nonconvex_does_not_aggregate():
