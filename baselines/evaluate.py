@@ -362,6 +362,10 @@ def make_policy(
                     f"policy {spec!r} is an RLlib checkpoint: install the 'rllib' extra"
                 ) from exc
             pol.name = "rllib:" + (p.parent.name if p.name == "checkpoint" else p.name)
+            run = p.parent if p.name == "checkpoint" else p
+            if (run / "config.json").is_file():  # the action space it was trained in
+                opts = json.loads((run / "config.json").read_text()).get("env_options") or {}
+                pol.env_action = opts.get("action", env_options.get("action"))
             return pol
     raise ValueError(
         "policy must be expert (or expert:law=L,k=K,position_gain=G), tuned-expert, zero, "

@@ -69,6 +69,7 @@ def test_gains_model_folder_loads_with_its_normalization(tmp_path):
     train(_cfg(env=env, bc_episodes=0, timesteps=1024), out, seed=0, progress=False)
     folder = out / "best"
     assert {p.name for p in folder.iterdir()} >= {"model.zip", "vecnormalize.pkl", "config.yaml"}
+    assert load_config(folder / "config.yaml")["env"]["action"] == env["action"]  # reloadable
     pol = make_policy(str(folder), ENV)
     assert pol.normalizer is not None and pol.env_action == env["action"]
     o = np.ones((3, make_core(ENV, 1).layout.size), np.float32)

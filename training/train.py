@@ -148,8 +148,22 @@ def save_model(model: Any, folder: Path, name: str, cfg: dict[str, Any]) -> Path
     if vn is not None:
         pkl = "vecnormalize.pkl" if name == "model" else f"{name}.vecnormalize.pkl"
         vn.save(str(folder / pkl))
-    (folder / "config.yaml").write_text(yaml.safe_dump(json_clean(cfg), sort_keys=False))
+    cfg = dict(cfg)
+    seed = cfg.pop("seed", None)
+    head = f"# written by training.train (seed {seed}, commit {_commit()}); reload with --config\n"
+    (folder / "config.yaml").write_text(head + yaml.safe_dump(json_clean(cfg), sort_keys=False))
     return folder / f"{name}.zip"
+
+
+def _commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):  # pragma: no cover
+        return "unknown"
 
 
 def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
