@@ -245,8 +245,8 @@ def analytic_front(
 
 
 def pareto(rows: list[dict[str, Any]], min_success: float = 0.0) -> list[dict[str, Any]]:
-    """The rows with success ≥ ``min_success`` that no other such row beats in both time to ε
-    and energy (the front), sorted by energy."""
+    """The rows with success ≥ ``min_success`` that no other such row of success ≥ their own
+    beats in both time to ε and energy (the front), sorted by energy."""
     ok = [
         r for r in rows if r["success_rate"] >= min_success and np.isfinite(r["time_to_eps_mean"])
     ]
@@ -254,7 +254,8 @@ def pareto(rows: list[dict[str, Any]], min_success: float = 0.0) -> list[dict[st
         r
         for r in ok
         if not any(
-            o["time_to_eps_mean"] <= r["time_to_eps_mean"]
+            o["success_rate"] >= r["success_rate"]
+            and o["time_to_eps_mean"] <= r["time_to_eps_mean"]
             and o["energy_mean"] <= r["energy_mean"]
             and (o["time_to_eps_mean"], o["energy_mean"])
             != (r["time_to_eps_mean"], r["energy_mean"])

@@ -21,7 +21,7 @@ def test_pareto_keeps_the_undominated_points():
     rows = [_row(10, 100, spec="a"), _row(8, 200, spec="b"), _row(12, 150, spec="c"),
             _row(5, 50, s=0.5, spec="d"), _row(math.nan, 10, spec="e")]  # fmt: skip
     assert [r["spec"] for r in pareto(rows, min_success=1.0)] == ["a", "b"]
-    assert [r["spec"] for r in pareto(rows)] == ["d"]
+    assert [r["spec"] for r in pareto(rows)] == ["d", "a", "b"]  # d: lower success
 
 
 def test_beats_front_by_margin():

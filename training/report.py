@@ -58,8 +58,15 @@ def _run_config(run: Path) -> dict[str, Any]:
 
 
 def run_model(run: Path, which: str = "best") -> Path:
-    """The model folder of a run: ``run/best`` (selected on validation) or the run itself."""
+    """The model folder of a run: ``run/best`` (selected on validation), or ``run`` itself when it
+    is a model folder (``docs/results/models/NAME``)."""
     p = run / which if which else run
+    if (
+        not (p / "model.zip").is_file()
+        and (run / "model.zip").is_file()
+        and not (run / "eval.csv").is_file()
+    ):
+        p = run
     if not (p / "model.zip").is_file():
         raise ValueError(f"{str(p)!r} holds no model.zip (a training.train run folder?)")
     return p
@@ -75,32 +82,33 @@ def learning_curves(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    keys = ("success_rate", "time_to_eps_mean", "energy_mean")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
     for gi, (name, runs) in enumerate(groups.items()):
         curves = [_read_curve(r) for r in runs]
         L = min(len(c["timesteps"]) for c in curves)
         x = curves[0]["timesteps"][:L] / 1e6
-        for ax, key in zip(axes, ("success_rate", "time_to_eps_mean")):
-            for pre, ls, lab in (("", "-", "deterministic"), ("stoch_", "--", "stochastic")):
+        for ax, key in zip(axes, keys):
+            for pre, ls, lab in (("", "o-", "deterministic"), ("stoch_", "--", "stochastic")):
                 if pre + key not in curves[0]:
                     continue
                 ys = np.array([c[pre + key][:L] for c in curves])
                 with np.errstate(all="ignore"):
                     mu, sd = np.nanmean(ys, 0), np.nanstd(ys, 0)
                 nseed = f"{len(runs)} seed{'s' * (len(runs) > 1)}"
-                ax.plot(x, mu, ls, color=f"C{gi}", label=f"{name}, {lab} ({nseed})")
-                if ls == "-":
+                ax.plot(x, mu, ls, ms=3, color=f"C{gi}", label=f"{name}, {lab} ({nseed})", zorder=3)
+                if ls == "o-":
                     ax.fill_between(x, mu - sd, mu + sd, color=f"C{gi}", alpha=0.2)
-    for ax, key, lab in zip(
-        axes, ("success_rate", "time_to_eps_mean"), ("success rate", "time to ε [s]")
-    ):
-        ax.axhline(expert[key], color="k", ls=":", lw=1.2, label="paper's expert")
+    labels = ("success rate", "time to ε [s]", "energy Σ‖τ‖²dt [N²·m²·s]")
+    for ax, key, lab in zip(axes, keys, labels):
+        ax.axhline(expert[key], color="k", ls=":", lw=1.2, label="paper's expert", zorder=2)
         ax.set_xlabel("agent-steps [millions]")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axes[0].set_ylim(-0.05, 1.05)
     axes[0].set_title("validation success")
     axes[1].set_title("validation time to ε (successful episodes)")
+    axes[2].set_title("validation energy of the applied torque")
     axes[1].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
@@ -184,6 +192,9 @@ def front_figure(
         ng = int(good.sum())
         if not good.any():
             continue
+        col = ["tab:purple", "tab:cyan", "tab:brown", "tab:pink"][gi % 4]
+        ax.plot(e[good], t[good], "d", ms=5, color=col, mec="k", mew=0.5, zorder=5, alpha=0.8,
+                label=f"learned: {name}, each seed")  # fmt: skip
         ax.errorbar(
             e[good].mean(),
             t[good].mean(),
@@ -191,7 +202,7 @@ def front_figure(
             yerr=t[good].std() if good.sum() > 1 else None,
             fmt="D",
             ms=9,
-            color=f"C{gi + 3}",
+            color=col,
             mec="k",
             capsize=4,
             zorder=5,
@@ -255,10 +266,12 @@ def report(
     k_grid=K_GRID,
     gain_grid=GAIN_GRID,
     config_name: str = "",
+    seed: int = 0,
 ) -> dict[str, Any]:
-    """Every table and figure of one scenario into ``out``; returns the results dict."""
+    """Every table and figure of one scenario into ``out``; returns the results dict.
+    ``seed``: offset into the test split (the same for every policy and grid point)."""
     t0 = time.time()
-    test = split_seeds("test", episodes)
+    test = split_seeds("test", episodes, offset=seed)
     train_seeds = split_seeds("train", tune_episodes, offset=900_000)
     val = split_seeds("validation", tune_episodes, offset=900_000)
     sc = make_core({**env_opts, "action": "torque"}, 1)
@@ -305,7 +318,8 @@ def report(
         rows[f"learned: {name}"] = per
         targets[name] = [p["target"] for p in per]
     title = (
-        f"{sc.scenario.name} (randomized), {episodes} test episodes, τ_max = {sc.tau_max:g} N·m, "
+        f"{sc.scenario.name} (randomized), {episodes} test episodes (seeds {test[0]}–{test[-1]}), "
+        f"τ_max = {sc.tau_max:g} N·m, "
         f"dt = {sc.dt:g} s, ε = {sc.eps:g}"
     )
     out.mkdir(parents=True, exist_ok=True)
@@ -415,6 +429,7 @@ def main(argv: list[str] | None = None) -> int:
         help="baseline policy specs (default: expert zero random)",
     )
     ap.add_argument("--episodes", type=int, default=50, help="test episodes (default: 50)")
+    ap.add_argument("--seed", type=int, default=0, help="offset into the test seeds (default: 0)")
     ap.add_argument(
         "--tune-episodes",
         type=int,
@@ -446,6 +461,7 @@ def main(argv: list[str] | None = None) -> int:
             args.baselines,
             args.model,
             config_name=args.config or "",
+            seed=args.seed,
         )
     except ValueError as exc:
         print(f"error: {exc}")
