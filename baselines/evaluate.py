@@ -88,7 +88,7 @@ class EpisodeBatch:
         }
 
 
-def _native_action() -> bool:
+def native_action() -> bool:
     """Whether the env core applies the ``action=`` option itself (the action pipeline)."""
     from dataclasses import fields
 
@@ -99,7 +99,7 @@ def make_core(env_options: dict[str, Any], num_envs: int = 1) -> BatchCore:
     """A :class:`BatchCore` for ``env_options`` whose ``action_map`` is the ``action=`` option's
     (built here, and applied by :func:`step_core`, where the core does not take the option)."""
     opts = dict(env_options)
-    if _native_action():
+    if native_action():
         return BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
     spec = opts.pop("action", None)
     b = BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
@@ -111,7 +111,7 @@ def step_core(b: BatchCore, action: np.ndarray):
     """``b.step`` with the policy's output mapped to torque by ``b.action_map`` (proposal →
     clip → held for ``dt``); ``info["tau"]`` is the applied torque."""
     amap = getattr(b, "action_map", None)
-    if _native_action() or amap is None or amap.is_torque:
+    if native_action() or amap is None or amap.is_torque:
         out = b.step(action)
         info = out[-1]
         if "tau" not in info:
@@ -211,7 +211,8 @@ def front_laws(env_options: dict[str, Any]) -> list[str]:
     return ["control1", "control2"]
 
 
-def _rank_key(s: dict[str, float]) -> tuple[float, float]:
+def rank_key(s: dict[str, float]) -> tuple[float, float]:
+    """The tuned expert's (and checkpoint selection's) order: success, then time to ε."""
     t = s["time_to_eps_mean"]
     return (s["success_rate"], -(t if np.isfinite(t) else 1e9))
 
@@ -305,7 +306,7 @@ def tune_expert(
     ``k × position_gain``, same torque bound) on training ``seeds``, ranked by success rate,
     then time to ε; its validation-seed summary is reported beside it."""
     rows = analytic_front(env_options, seeds, laws, k_grid, gain_grid)
-    best = max(rows, key=_rank_key)
+    best = max(rows, key=rank_key)
     env = make_core({**env_options, "action": "torque"}, 1)
     pol = expert_from_params(env, {k: best[k] for k in ("law", "k", "position_gain")})
     pol.env_action = "torque"
@@ -553,7 +554,7 @@ def evaluate(
     return results
 
 
-def _one_thread() -> None:
+def one_thread() -> None:
     """Torch on one thread: evaluation runs small batches, where threads only contend."""
     try:
         import torch
@@ -598,7 +599,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", default="runs/eval", help="output folder for tables and figures")
     args = ap.parse_args(argv)
-    _one_thread()
+    one_thread()
     try:
         env_options: dict[str, Any] = {}
         if args.config:

@@ -27,12 +27,12 @@ from baselines.evaluate import (
     COLUMNS,
     GAIN_GRID,
     K_GRID,
-    _rank_key,
     analytic_front,
     beats_front,
     make_core,
     make_policy,
     pareto,
+    rank_key,
     run_episodes,
     split_seeds,
 )
@@ -277,7 +277,7 @@ def report(
     sc = make_core({**env_opts, "action": "torque"}, 1)
     print(f"analytic front on {len(train_seeds)} training seeds (tuning) ...", flush=True)
     grid_train = analytic_front(env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid)
-    best = max(grid_train, key=_rank_key)
+    best = max(grid_train, key=rank_key)
     tuned_pol = expert_from_params(sc, {k: best[k] for k in ("law", "k", "position_gain")})
     tuned_pol.env_action = "torque"
     tuned = {
@@ -362,7 +362,7 @@ def report(
                 lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
             lines.append(
                 f"| {name} | {r.name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
-                f"{fmt(s['energy_mean'])} | {fmt(f['factor'])} | {lim} | "
+                f"{fmt(s['energy_mean'])} | {fmt(f['factor'], '.3f')} | {lim} | "
                 f"{'yes' if f['beats'] else 'no'} |"
             )
     lines += [
@@ -439,9 +439,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
     ap.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
     args = ap.parse_args(argv)
-    from baselines.evaluate import _one_thread
+    from baselines.evaluate import one_thread
 
-    _one_thread()
+    one_thread()
     try:
         groups = {g[0]: [Path(p) for p in g[1:]] for g in args.group}
         if args.config:

@@ -71,14 +71,14 @@ def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
     VecMonitor and (``cfg["normalize"]``) VecNormalize on top."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from baselines.evaluate import _native_action
+    from baselines.evaluate import native_action
     from setagg_env.actions import make_action_map
 
     env = dict(cfg["env"])
-    spec = None if _native_action() else env.pop("action", None)
+    spec = None if native_action() else env.pop("action", None)
     venv = SetAggVecEnv(num_envs=cfg["num_envs"], **env)
     venv.seed(SEED_SPLITS["train"] + 10_000 * seed)
-    if not _native_action():
+    if not native_action():
         venv.batch.action_map = make_action_map(spec, venv.batch.scenario)
         if not venv.batch.action_map.is_torque:
             venv = ActionMapVecEnv(venv)

@@ -1,0 +1,14 @@
+# As switching.yaml, but trained on 60 s episodes (600 steps): the 200 s episodes are mostly
+# the hold at X0, which the return then weighs most. Evaluate with --config switching.yaml (200 s).
+env:
+  scenario: switching
+  randomize: {q0_range: 10.0, set_shift: 2.0}
+  dt: 0.1
+  substeps: 5
+  max_cycles: 600        # 60 s
+  tau_max: 20.0
+  eps: 0.05
+  action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
+eval_episodes: 8
+timesteps: 15000000
+time_limit_s: 600
