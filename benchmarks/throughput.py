@@ -346,7 +346,10 @@ def plan(args) -> list[dict[str, Any]]:
     for E in (1, 1024):
         for th in threads if E > 1 else [1]:
             specs.append({"name": "vmas", "num_envs": E, "threads": th, "seconds": s})
-    specs.append({"name": "train", "num_envs": 64, "threads": 1, "seconds": s, "iterations": 3})
+    for th in threads:  # torch's update is the largest share: both thread counts
+        specs.append(
+            {"name": "train", "num_envs": 64, "threads": th, "seconds": s, "iterations": 8}
+        )
     if args.numpy:
         for name, E in (("core-fixed", 1), ("core-fixed", 1024), ("core-collision", 64)):
             specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})

@@ -215,9 +215,9 @@ def front_figure(
     ax.grid(alpha=0.3, which="both")
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="success rate")
-    ttl = title
+    ttl = title.replace(", τ_max", "\nτ_max")
     if n_fail:
-        ttl += f"\n({n_fail} grid point{'s' * (n_fail > 1)} never reached ε: not drawn)"
+        ttl += f"; {n_fail} grid point{'s' * (n_fail > 1)} never reached ε (not drawn)"
     ax.set_title(ttl, fontsize=10)
     from matplotlib.ticker import LogLocator, ScalarFormatter
 
@@ -405,6 +405,22 @@ def report(
     return res
 
 
+def replot(folder: Path) -> None:
+    """Redraw ``front.png`` from a report's ``table.json`` (no episodes are run)."""
+    import json as _json
+
+    d = _json.loads((folder / "table.json").read_text())
+
+    def num(r: dict[str, Any]) -> dict[str, Any]:
+        return {k: (float("nan") if v is None else v) for k, v in r.items()}
+
+    grid = [num(r) for r in d["grid"]]
+    rows = {k: [num(r) for r in v] for k, v in d["rows"].items()}
+    tuned = {**d["tuned"], "test": num(d["tuned"]["test"])}
+    learned = {k[len("learned: ") :]: v for k, v in rows.items() if k.startswith("learned: ")}
+    front_figure(grid, rows["expert"][0], tuned, learned, d["title"], folder / "front.png")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m training.report", description=__doc__.split("\n\n")[0]
@@ -438,7 +454,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
     ap.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
+    ap.add_argument("--replot", metavar="DIR", help="only redraw DIR/front.png from DIR/table.json")
     args = ap.parse_args(argv)
+    if args.replot:
+        replot(Path(args.replot))
+        return 0
     from baselines.evaluate import one_thread
 
     one_thread()
