@@ -362,7 +362,8 @@ def plan(args) -> list[dict[str, Any]]:
     return specs
 
 
-def _fmt(x: float) -> str:
+def _rate(x: float) -> str:
+    """Agent-steps per second with a unit (1.40 M, 91.7 k)."""
     return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.1f} k"
 
 
@@ -396,14 +397,14 @@ def table(recs: list[dict[str, Any]]) -> str:
             note += f"; RSS before the state {r['rss_before_state_mb']:.0f} MB"
         rows.append(
             f"{r['name']:<15}{r['n_agents']:>5}{r['num_envs']:>6}{r['threads']:>4}"
-            f"{_fmt(rate):>15}{_fmt(r['cpu_agent_steps_per_s']):>12}{r['peak_rss_mb']:>8.0f}"
+            f"{_rate(rate):>15}{_rate(r['cpu_agent_steps_per_s']):>12}{r['peak_rss_mb']:>8.0f}"
             f"{x_mpe:>9}{x_vmas:>9}  {note}"
         )
     for r in recs:
         if r["name"] == "train" and "error" not in r:
             rows.append(
                 f"\nend-to-end training ({r['config']}, E={r['num_envs']}, n={r['n_agents']}, "
-                f"torch threads {r['torch_threads']}): {_fmt(r['agent_steps_per_s'])} agent-steps/s"
+                f"torch threads {r['torch_threads']}): {_rate(r['agent_steps_per_s'])} agent-steps/s"
                 f"; env {100 * r['env_share']:.0f}%, rest of rollout "
                 f"{100 * r['rollout_share']:.0f}%, update {100 * r['update_share']:.0f}% of "
                 f"{r['total_s']:.1f} s"
@@ -435,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         recs.append(rec)
         print(
             f"  {rec['name']} E={rec.get('num_envs')} threads={rec.get('threads')}: "
-            + (rec["error"] if "error" in rec else _fmt(rec["agent_steps_per_s"])),
+            + (rec["error"] if "error" in rec else _rate(rec["agent_steps_per_s"])),
             flush=True,
         )
     print(f"\n{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end\n")

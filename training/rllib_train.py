@@ -37,6 +37,7 @@ POLICY_ID = "shared"
 
 
 # --------------------------------------------------------------------------- options
+from setagg_env.formatting import fmt  # noqa: E402 - the one number format
 from setagg_env.options import parse_options  # noqa: E402 - the one option grammar
 
 
@@ -277,10 +278,6 @@ def _ship_code_runtime_env() -> dict[str, Any]:
     return {"py_modules": [str(d) for d in dirs]}
 
 
-def _fmt(x: float | None) -> str:
-    return "n/a" if x is None else f"{x:.4g}"
-
-
 # --------------------------------------------------------------------------- main
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Run the training; returns the summary written to ``config.json`` (plus ``last``)."""
@@ -362,14 +359,14 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 log.write(json.dumps(last) + "\n")
                 log.flush()
                 bar.set_postfix(
-                    reward=_fmt(last["episode_return_mean"]),
-                    per_agent=_fmt(last["agent_return_mean"]),
+                    reward=fmt(last["episode_return_mean"], ".4g"),
+                    per_agent=fmt(last["agent_return_mean"], ".4g"),
                 )
                 tqdm.write(
                     f"iter {it}/{args.iterations}  episode_return_mean="
-                    f"{_fmt(last['episode_return_mean'])}  per_agent="
-                    f"{_fmt(last['agent_return_mean'])}  episodes={_fmt(last['episodes'])}  "
-                    f"env_steps={_fmt(last['env_steps'])}",
+                    f"{fmt(last['episode_return_mean'], ".4g")}  per_agent="
+                    f"{fmt(last['agent_return_mean'], ".4g")}  episodes={fmt(last['episodes'], ".4g")}  "
+                    f"env_steps={fmt(last['env_steps'], ".4g")}",
                     file=sys.stdout,
                 )
                 if args.checkpoint_every and it % args.checkpoint_every == 0:
