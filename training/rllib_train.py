@@ -364,9 +364,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 )
                 tqdm.write(
                     f"iter {it}/{args.iterations}  episode_return_mean="
-                    f"{fmt(last['episode_return_mean'], ".4g")}  per_agent="
-                    f"{fmt(last['agent_return_mean'], ".4g")}  episodes={fmt(last['episodes'], ".4g")}  "
-                    f"env_steps={fmt(last['env_steps'], ".4g")}",
+                    f"{fmt(last['episode_return_mean'], '.4g')}  per_agent="
+                    f"{fmt(last['agent_return_mean'], '.4g')}  episodes={fmt(last['episodes'], '.4g')}  "
+                    f"env_steps={fmt(last['env_steps'], '.4g')}",
                     file=sys.stdout,
                 )
                 if args.checkpoint_every and it % args.checkpoint_every == 0:
