@@ -1,12 +1,14 @@
 """Train a parameter-shared policy with stable-baselines3 against the analytic laws.
 
-``python -m training.train --algo ppo --scenario fixed --timesteps 6000000 --num-envs 16
---seed 0 --out runs/fixed``
+``python -m training.train --seed 0 --out runs/fixed-gains-s0`` (the shipped default:
+training/configs/default.yaml; ``--config FILE``, ``--option action=residual``,
+``--set ppo.learning_rate=1e-4`` change it)
 
 Every agent of every env is one slot of :class:`setagg_env.vec_env.SetAggVecEnv` (parameter
-sharing). Training episodes come from the training seed split; the periodic evaluation
-against the expert uses the validation split (it picks ``best_model.zip``); report results
-on the test split with ``python -m baselines.evaluate``.
+sharing); the env's ``action=`` map says what an action means. Training episodes come from the
+training seed split; the periodic validation (deterministic and stochastic) uses the validation
+split and keeps the best model folder in ``best/``; report results on the test split with
+``python -m training.report`` or ``python -m baselines.evaluate``.
 """
 
 from __future__ import annotations
