@@ -143,3 +143,15 @@ def test_train_cli_refuses_bad_option(capsys):
 def test_seed_splits_disjoint():
     a, b, c = (set(split_seeds(s, 1000)) for s in ("train", "validation", "test"))
     assert not (a & b or b & c or a & c)
+
+
+def test_select_by_margin_against_the_validation_front(tmp_path):
+    import csv
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    out = tmp_path / "m"
+    train(_cfg(env=env, bc_episodes=0, timesteps=1024, select="margin"), out, progress=False)
+    rows = list(csv.DictReader(open(out / "eval.csv")))
+    assert all("margin" in r and r["margin"] != "" for r in rows)
+    with pytest.raises(ValueError, match="select must be time or margin"):
+        load_config(select="energy")

@@ -92,6 +92,9 @@ class TrainConfig:
     eval_episodes: int = 16
     eval_stochastic: bool = True
     time_limit_s: float | None = None
+    #: checkpoint selection on validation: ``time`` (success, then time to ε) or ``margin``
+    #: (success, then the margin against the analytic front on the validation seeds)
+    select: str = "time"
     env: dict[str, Any] = field(default_factory=dict)
     normalize: NormalizeConfig = field(default_factory=NormalizeConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -103,6 +106,8 @@ class TrainConfig:
         for name in ("num_envs", "timesteps", "eval_every", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.select not in ("time", "margin"):
+            raise ValueError(f"select must be time or margin, got {self.select!r}")
         for sec in (self.ppo, self.sac):
             if sec.lr_schedule not in ("linear", "constant"):
                 raise ValueError(f"lr_schedule must be linear or constant, got {sec.lr_schedule!r}")

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.evaluate import SEED_SPLITS, make_policy, run_episodes, split_seeds
+from baselines.evaluate import SEED_SPLITS, make_policy, rank_key, run_episodes, split_seeds
 from baselines.policies import ExpertPolicy, SB3Policy
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import parse_options
@@ -178,7 +178,8 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
 
     class EvalVsExpert(BaseCallback):
         """Periodic validation (deterministic and, optionally, stochastic) next to the expert;
-        keeps the best deterministic model (success, then time to ε) in ``best/``."""
+        keeps the best deterministic model in ``best/``: by success, then time to ε, or (``select:
+        margin``) by success, then the margin against the analytic front on the same seeds."""
 
         def _on_training_start(self) -> None:
             self.t0 = time.time()
@@ -190,6 +191,13 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
                 f"time to eps {fmt(self.expert['time_to_eps_mean'])} s",
                 flush=True,
             )
+            self.grid = None
+            if cfg.get("select") == "margin":
+                from baselines.evaluate import analytic_front
+
+                t = time.time()
+                self.grid = analytic_front(env_opts, seeds)
+                print(f"analytic front on validation seeds: {time.time() - t:.0f} s", flush=True)
             self._evaluate()
 
         def _policy(self, deterministic: bool) -> SB3Policy:
@@ -207,10 +215,13 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             self.rows.append(row)
             for k in ("success_rate", "time_to_eps_mean", "final_dist_mean", "energy_mean"):
                 self.logger.record(f"eval/{k}", s[k])
-            key = (
-                s["success_rate"],
-                -(s["time_to_eps_mean"] if np.isfinite(s["time_to_eps_mean"]) else 1e9),
-            )
+            if self.grid is not None:
+                from baselines.evaluate import beats_front
+
+                row["margin"] = beats_front(s, self.grid)["factor"]
+                key = (s["success_rate"], row["margin"])
+            else:
+                key = rank_key(s)
             if self.best is None or key > self.best:
                 self.best = key
                 save_model(self.model, out / "best", "model", {**cfg, "seed": seed})
@@ -227,7 +238,9 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             print(
                 f"[{row['wall_s']:6.0f}s] {self.num_timesteps:>10d} agent-steps: success "
                 f"{s['success_rate']:.2f}, time to eps {fmt(s['time_to_eps_mean'])} s, "
-                f"energy {fmt(s['energy_mean'])}, final dist {fmt(s['final_dist_mean'])}{extra}",
+                f"energy {fmt(s['energy_mean'])}, final dist {fmt(s['final_dist_mean'])}"
+                + (f", margin {row['margin']:.3f}" if "margin" in row else "")
+                + extra,
                 flush=True,
             )
 
