@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import time
 from pathlib import Path
@@ -157,7 +158,9 @@ def save_model(model: Any, folder: Path, name: str, cfg: dict[str, Any]) -> Path
     return folder / f"{name}.zip"
 
 
+@functools.lru_cache(maxsize=1)
 def _commit() -> str:
+    """HEAD when the run first saves (at its step-0 validation: the code it started from)."""
     import subprocess
 
     try:
