@@ -117,9 +117,7 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
     n, seconds, window = spec["n"], spec["seconds"], spec["window"]
     base = peak_rss_mb()
     sc = SCENARIOS[spec["scenario"]](n)
-    core = sc.core()
-    if spec.get("numpy"):
-        core._fast = None
+    core = sc.core(backend="numpy" if spec.get("numpy") else "auto")
     law = sc.law
     barrier = (law.R, law.r)
     q0, qd0 = sc.q0[None].copy(), sc.qd0[None].copy()

@@ -192,12 +192,16 @@ def min_pair_distance(q: np.ndarray) -> np.ndarray:
 if ENABLED:
     _opts = {"cache": True, "nogil": True, "error_model": "numpy"}  # x/0 -> inf, as numpy
 
-    def _serial_copy(fn):
+    def _renamed(fn, suffix):
         """The same code under another name, so numba's on-disk cache (keyed by the qualified
-        name) keeps its serial and its parallel compilation apart."""
-        g = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial")
-        g.__qualname__ = fn.__qualname__ + "_serial"
+        name and the signature, not by the compile options) keeps two compilations of one
+        function apart (serial and parallel; with and without fastmath)."""
+        g = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + suffix)
+        g.__qualname__ = fn.__qualname__ + suffix
         return g
+
+    def _serial_copy(fn):
+        return _renamed(fn, "_serial")
 
     _arm_cs = numba.njit(**_opts)(dy.arm_qdd_cs)
 
@@ -378,11 +382,11 @@ if ENABLED:
     # vectorises it (AVX2/AVX-512). Same law, projection and model functions, compiled with FMA
     # contraction and reciprocal division allowed (no nnan/ninf: NaN still propagates).
     _vopts = dict(_opts, fastmath={"contract", "arcp"})
-    _arm_cs_v = numba.njit(**_vopts)(dy.arm_qdd_cs)
-    _ball_v = numba.njit(**_vopts)(st.ball_offset_factor)
-    _box_v = numba.njit(**_vopts)(st.box_project)
-    _law_v = numba.njit(**_vopts)(ctl.set_consensus_torque)
-    _bf_v = numba.njit(**_vopts)(ctl._barrier_factor)
+    _arm_cs_v = numba.njit(**_vopts)(_renamed(dy.arm_qdd_cs, "_v"))
+    _ball_v = numba.njit(**_vopts)(_renamed(st.ball_offset_factor, "_v"))
+    _box_v = numba.njit(**_vopts)(_renamed(st.box_project, "_v"))
+    _law_v = numba.njit(**_vopts)(_renamed(ctl.set_consensus_torque, "_v"))
+    _bf_v = numba.njit(**_vopts)(_renamed(ctl._barrier_factor, "_v"))
 
     # fdlibm's __kernel_sin / __kernel_cos coefficients and its two-part π/2 (pio2_1 + pio2_1t)
     _S = (

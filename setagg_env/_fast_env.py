@@ -112,16 +112,17 @@ if ENABLED:
             out[p] = np.sqrt(best)
 
     @numba.njit(**_opts)
-    def observe(q, qd, off, A, params, K, S, R2, out):
+    def observe(q, qd, off, A, params, K, S, SV, R2, out):
         """Observations ``out (E, n, size)`` (layout of :mod:`setagg_env.batch`; any float
         dtype): neighbours first by index, then the other agents by index (masked); sensed
-        slots by distance, stable."""
+        slots by distance, stable, with relative velocities when ``SV`` is 1."""
         E, n, m = q.shape
         p = params.shape[1]
         nw = 2 * m + 2
+        sw = (2 if SV else 1) * m + 1
         b0 = 3 * m
         s0 = b0 + K * nw
-        c0 = s0 + S * (m + 1)
+        c0 = s0 + S * sw
         d2 = np.empty(n)
         order = np.empty(n, dtype=np.int64)
         for e in range(E):
@@ -168,16 +169,19 @@ if ENABLED:
                     else:
                         order[:] = np.argsort(d2, kind="mergesort")
                     for s_ in range(S):
-                        base = s0 + s_ * (m + 1)
+                        base = s0 + s_ * sw
                         if s_ >= n:
-                            for d in range(m + 1):
+                            for d in range(sw):
                                 o[base + d] = 0.0
                             continue
                         j = order[s_]
                         near = 1.0 if d2[j] < R2 else 0.0
                         for d in range(m):
                             o[base + d] = (q[e, i, d] - q[e, j, d]) * near
-                        o[base + m] = near
+                        if SV:
+                            for d in range(m):
+                                o[base + m + d] = (qd[e, i, d] - qd[e, j, d]) * near
+                        o[base + sw - 1] = near
                 for d in range(p):
                     o[c0 + d] = params[i, d]
 
@@ -262,7 +266,7 @@ if ENABLED:
         return anybad
 
     @numba.njit(**_opts)
-    def post_step(q, qd, a, A_obs, A_rew, params, K, S, R2, kind, p1, p2, shift, P0, Ed, L2s,
+    def post_step(q, qd, a, A_obs, A_rew, params, K, S, SV, R2, kind, p1, p2, shift, P0, Ed, L2s,
                   r, eps, spread_too, dt, eps5, w, obs, off, d0, buf, n_col, success):  # fmt: skip
         """What :meth:`BatchCore.step` computes after the substeps, in one call (no Python glue
         between the kernels): ``off`` (``_fast.offset`` of ``q − shift``), ``d0`` (the X₀ polygon
@@ -272,7 +276,7 @@ if ENABLED:
         x = q - shift  # sets and X0 moved by each env's shift (zeros without randomization)
         _fast._offset_kernel(x, kind, p1, p2, off)
         polygon_distance(x.reshape((E * n, m)), P0, Ed, L2s, d0.reshape(E * n))
-        observe(q, qd, off, A_obs, params, K, S, R2, obs)
+        observe(q, qd, off, A_obs, params, K, S, SV, R2, obs)
         reward(q, qd, off, a, A_rew, d0, r, eps, spread_too, dt, eps5, w, buf, n_col, success)
 
     @numba.njit(**_opts)

@@ -58,3 +58,15 @@ def choice(name: str, value: Any, options: tuple[str, ...] | list[str]) -> str:
     if value not in options:
         raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
     return value
+
+
+def seed_value(name: str, seed: Any) -> int | None:
+    """A seed: ``None`` or a non-negative int (numpy integers taken as ints); floats, strings
+    and booleans are refused."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(f"{name} must be None or a non-negative int, got {seed!r}")
+    if seed < 0:
+        raise ValueError(f"{name} must be a non-negative int, got {seed!r}")
+    return int(seed)

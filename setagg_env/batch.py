@@ -18,6 +18,8 @@ field                    size       meaning
 ``nbr[k].weight``        1 (×K)     a_ij(t)
 ``nbr[k].mask``          1 (×K)     1 if the slot holds a neighbour
 ``sensed[s].rel``        m (×S)     q_i − q_j of the s-th nearest agent within R
+``sensed[s].rel_vel``    m (×S)     q̇_i − q̇_j (``sensed_velocity=True``, the default: beyond
+                                    the paper's information structure, spec §8)
 ``sensed[s].mask``       1 (×S)     1 if the slot holds an agent
 ``params``               p          own model parameters (θ of the arm, mass, …)
 =======================  =========  =====================================================
@@ -36,7 +38,9 @@ from . import control as ctl
 from . import graphs as gr
 from . import metrics as mt
 from . import sets as st
-from ._validate import positive, positive_int
+from ._validate import positive, positive_int, seed_value
+from .actions import ActionContext, ActionMap, make_action_map
+from .pipeline import ActionPipeline, check_action
 from .scenarios import Scenario, make_scenario
 
 # --------------------------------------------------------------------------- options
@@ -128,6 +132,10 @@ class EnvConfig:
     state_bound: float = 1e3
     eps: float = 0.05
     safety_radius: float | None = None
+    action: Any = "torque"
+    safety_filter: Any = False
+    sensed_velocity: bool = True
+    backend: str = "auto"
 
     @staticmethod
     def from_options(**options: Any) -> EnvConfig:
@@ -224,7 +232,31 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
             f"state_bound must be <= 1e30 (observations are float32), got {cfg.state_bound!r}"
         )
     out["eps"] = positive("eps", cfg.eps)
+    if not isinstance(cfg.sensed_velocity, bool):
+        raise ValueError(f"sensed_velocity must be a bool, got {cfg.sensed_velocity!r}")
+    out["backend"] = resolve_backend(cfg.backend)
+    out["action"] = make_action_map(cfg.action, sc)
+    sf = cfg.safety_filter
+    if sf is not False and sf is not None and not isinstance(sf, (bool, dict)):
+        raise ValueError(
+            f"safety_filter must be False, True or a dict of the filter's parameters, got {sf!r}"
+        )
     return out
+
+
+BACKENDS = ("auto", "numpy", "numba")
+
+
+def resolve_backend(backend: Any) -> str:
+    """``"auto"`` (numba where installed, unless ``SETAGG_NUMBA=0``), ``"numpy"`` or ``"numba"``
+    (an error where numba is not installed) -> ``"numpy"`` or ``"numba"``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if backend == "auto":
+        return "numba" if _fast.ENABLED else "numpy"
+    if backend == "numba" and _fast.numba is None:
+        raise ValueError("backend='numba' needs numba installed (pip install numba), or use 'auto'")
+    return backend
 
 
 def _from_mapping(name: str, cls: type, d: Any) -> Any:
@@ -278,20 +310,25 @@ class ObsLayout:
     K: int
     S: int
     p: int
+    sensed_velocity: bool = True
 
     @property
     def nbr_width(self) -> int:
         return 2 * self.m + 2
 
     @property
+    def sensed_width(self) -> int:
+        return (2 if self.sensed_velocity else 1) * self.m + 1
+
+    @property
     def size(self) -> int:
-        return 3 * self.m + self.K * self.nbr_width + self.S * (self.m + 1) + self.p
+        return 3 * self.m + self.K * self.nbr_width + self.S * self.sensed_width + self.p
 
     def slices(self) -> dict[str, slice]:
         m, K, S = self.m, self.K, self.S
         a = 3 * m
         b = a + K * self.nbr_width
-        c = b + S * (m + 1)
+        c = b + S * self.sensed_width
         return {
             "q": slice(0, m),
             "qd": slice(m, 2 * m),
@@ -307,7 +344,8 @@ class ObsLayout:
         sl = self.slices()
         m = self.m
         nbr = o[..., sl["nbr"]].reshape(o.shape[:-1] + (self.K, self.nbr_width))
-        sen = o[..., sl["sensed"]].reshape(o.shape[:-1] + (self.S, m + 1))
+        sen = o[..., sl["sensed"]].reshape(o.shape[:-1] + (self.S, self.sensed_width))
+        sv = self.sensed_velocity
         return {
             "q": o[..., sl["q"]],
             "qd": o[..., sl["qd"]],
@@ -317,7 +355,8 @@ class ObsLayout:
             "nbr_weight": nbr[..., 2 * m],
             "nbr_mask": nbr[..., 2 * m + 1] > 0.5,
             "sensed_rel": sen[..., :m],
-            "sensed_mask": sen[..., m] > 0.5,
+            "sensed_rel_vel": sen[..., m : 2 * m] if sv else np.zeros_like(sen[..., :m]),
+            "sensed_mask": sen[..., -1] > 0.5,
             "params": o[..., sl["params"]],
         }
 
@@ -327,7 +366,10 @@ class ObsLayout:
             ("qd", self.m),
             ("offset", self.m),
             (f"nbr x{self.K}: rel, rel_vel, weight, mask", self.K * self.nbr_width),
-            (f"sensed x{self.S}: rel, mask", self.S * (self.m + 1)),
+            (
+                f"sensed x{self.S}: rel, {'rel_vel, ' if self.sensed_velocity else ''}mask",
+                self.S * self.sensed_width,
+            ),
             ("params", self.p),
         ]
 
@@ -364,18 +406,34 @@ class BatchCore:
         self.eps, self.state_bound = o["eps"], o["state_bound"]
         self.model = sc.dynamics
         self.params = self.model.params(self.n)
-        self.layout = ObsLayout(self.m, o["K"], o["S"], self.params.shape[-1])
+        self.layout = ObsLayout(
+            self.m, o["K"], o["S"], self.params.shape[-1], self.config.sensed_velocity
+        )
         self.x0 = fast_x0(sc.x0() or sc.hull_x0())
         self._x0_rings = (
             fe.polygon_rings(self.x0.vertices) if isinstance(self.x0, st.ConvexPolygon) else None
         )
-        self._fast_env = fe.ENABLED  # compiled observation/reward glue (``_fast_env``)
-        self.core = sc.core()
+        self.backend: str = o["backend"]
+        self._fast_env = self.backend == "numba"  # compiled observation/reward glue
+        self.core = sc.core(backend=self.backend)
+        self.action_map: ActionMap = o["action"]
+        filt = None
+        if self.config.safety_filter not in (False, None):
+            from .safety import make_safety_filter
+
+            filt = make_safety_filter(
+                self.config.safety_filter, model=self.model, tau_max=self.tau_max, dt=self.dt,
+                substeps=self.substeps, R=self.R, r=self.r,
+            )  # fmt: skip
+        self.pipeline = ActionPipeline(
+            self.action_map, self.tau_max, filt, fe.clip_action if self._fast_env else None
+        )
         E, n, m = self.num_envs, self.n, self.m
         self.q = np.zeros((E, n, m))
         self.qd = np.zeros((E, n, m))
         self.t = np.zeros(E)
         self.steps = np.zeros(E, dtype=np.int64)
+        self.started = np.zeros(E, dtype=bool)  # reset() since construction
         self.shift = np.zeros((E, 1, m))
         self.A_env: np.ndarray | None = None  # (E, n, n) per-episode graphs
         self.rngs = [np.random.default_rng() for _ in range(E)]
@@ -410,10 +468,18 @@ class BatchCore:
         self.rngs = [np.random.default_rng(s) for s in seeds]
 
     def reset(self, idx: np.ndarray | None = None, seeds: list[int | None] | None = None) -> None:
-        """Start new episodes in envs ``idx`` (all by default), optionally reseeding them."""
+        """Start new episodes in envs ``idx`` (all by default), optionally reseeding them
+        (``seeds``: one ``None`` or non-negative int per env of ``idx``)."""
         idx = np.arange(self.num_envs) if idx is None else np.asarray(idx)
         if seeds is not None:
-            for i, s in zip(idx, seeds):
+            seeds = list(seeds)
+            if len(seeds) != len(idx):
+                raise ValueError(
+                    f"seed: expected {len(idx)} seeds (one per env), got {len(seeds)}: pass one "
+                    "int, or a list with one entry (int or None) per env"
+                )
+            checked = [seed_value("seed", s) for s in seeds]
+            for i, s in zip(idx, checked):
                 if s is not None:
                     self.rngs[i] = np.random.default_rng(s)
         sc = self.scenario
@@ -424,6 +490,15 @@ class BatchCore:
             self._sample(idx)
         self.t[idx] = 0.0
         self.steps[idx] = 0
+        self.started[idx] = True
+
+    def reset_info(self) -> dict[str, np.ndarray]:
+        """Per-env, per-agent arrays for the reset's ``info``: with the safety filter,
+        ``filter_admissible`` (the start lies in the filter's admissible set, docs/safety.md)."""
+        filt = self.pipeline.safety_filter
+        if filt is None:
+            return {}
+        return {"filter_admissible": filt.admissible(self.q, self.qd)}
 
     def _sample(self, idx: np.ndarray) -> None:
         rz = self.rand
@@ -479,7 +554,8 @@ class BatchCore:
         if self._fast_env and dtype in (np.float32, np.float64):
             out = np.empty((E, n, L.size), dtype=dtype)
             R2 = 0.0 if self.R is None else float(self.R) ** 2
-            fe.observe(self.q, self.qd, off, A, self.params, L.K, L.S, R2, out)
+            SV = int(L.sensed_velocity)
+            fe.observe(self.q, self.qd, off, A, self.params, L.K, L.S, SV, R2, out)
             return out
         out = np.zeros((E, n, L.size), dtype=np.float64)
         sl = L.slices()
@@ -510,10 +586,15 @@ class BatchCore:
             d2 = np.where(self._eye, np.inf, d2)
             order = np.argsort(d2, axis=-1, kind="stable")[..., : L.S]
             near = np.take_along_axis(d2, order, axis=2) < self.R**2
-            se = np.zeros((E, n, L.S, m + 1))
+            se = np.zeros((E, n, L.S, L.sensed_width))
             k = order.shape[-1]
             se[..., :k, :m] = np.take_along_axis(rel, order[..., None], axis=2) * near[..., None]
-            se[..., :k, m] = near
+            if L.sensed_velocity:
+                relv = ctl.pair_offsets(self.qd)
+                se[..., :k, m : 2 * m] = (
+                    np.take_along_axis(relv, order[..., None], axis=2) * near[..., None]
+                )
+            se[..., :k, -1] = near
             out[..., sl["sensed"]] = se.reshape(E, n, -1)
         if L.p:
             out[..., sl["params"]] = self.params
@@ -523,21 +604,17 @@ class BatchCore:
     def step(
         self, action: np.ndarray, checked: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """Apply normalized actions ``(E, n, m)`` in ``[-1, 1]`` (τ = τ_max·a) for one control
-        period. Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``.
+        """Apply policy actions ``(E, n, m)`` for one control period through the action pipeline
+        (:mod:`setagg_env.pipeline`: action map, clip, safety filter). Returns ``obs (E,n,d) float32, reward (E,n), terminated (E,), truncated (E,), info``.
         ``checked=True``: ``action`` is already a finite float64 array of that shape (the
         PettingZoo env validates its action dict itself)."""
-        a = action if checked else _check_action(action, self.q.shape)
+        if not self.started.all():
+            raise RuntimeError("step() before reset(): call reset() first")
+        a = action if checked else check_action(action, self.q.shape)
         fast = self._fast_env
-        if fast:
-            raw, a, tau = a, np.empty_like(a), np.empty_like(a)
-            clipped = np.empty(a.shape[:-1], dtype=bool)
-            fe.clip_action(raw, float(self.tau_max), a, tau, clipped)
-        else:
-            clipped = np.any(np.abs(a) > 1.0, axis=-1)
-            a = np.clip(a, -1.0, 1.0)
-            tau = self.tau_max * a
         A = self.adjacency()
+        applied = self.pipeline(a, self.q, self.qd, lambda: self.action_context(A))
+        tau, a = applied.tau, applied.effort_action
         q, qd = self.q, self.qd
         h = self.dt / self.substeps
         # per agent, the smallest swept pair distance over the control period (only with r)
@@ -587,7 +664,7 @@ class BatchCore:
             wv, eps5, r_ = self._reward_consts()
             R2 = 0.0 if self.R is None else float(self.R) ** 2
             fe.post_step(
-                q, qd, a, A_new, A, self.params, L.K, L.S, R2, fp.kind, fp.p1, fp.p2, self.shift,
+                q, qd, a, A_new, A, self.params, L.K, L.S, int(L.sensed_velocity), R2, fp.kind, fp.p1, fp.p2, self.shift,
                 *self._x0_rings, r_, self.eps, self.needs_spread, self.dt, eps5, wv,
                 obs, off, d0, buf, n_col, success,
             )  # fmt: skip
@@ -596,7 +673,7 @@ class BatchCore:
             off = self.offset(q)
             obs = self.observe(A_new, off=off)
             reward, info = self.reward(a, A, min_d, off=off)
-        info["clipped"] = clipped
+        info.update(applied.info)
         info["diverged"] = bad
         if self.config.terminate_on_collision:
             terminated = bad | info["collided"].any(-1)
@@ -604,6 +681,17 @@ class BatchCore:
             terminated = bad.copy()  # not the info array
         truncated = (self.steps >= self.max_cycles) & ~terminated
         return obs, reward, terminated, truncated, info
+
+    def action_context(self, A: np.ndarray | None = None) -> ActionContext:
+        """What an action map reads at the current state (:mod:`setagg_env.actions`)."""
+        return ActionContext(
+            q=self.q,
+            qd=self.qd,
+            offset=self.offset(self.q),
+            A=self.adjacency() if A is None else A,
+            model=self.model,
+            tau_max=self.tau_max,
+        )
 
     def dist_to_x0(self, q: np.ndarray) -> np.ndarray:
         """``‖q_i‖_X0`` per agent ``(E, n)`` (X₀ moved by each env's shift), with
@@ -784,22 +872,6 @@ def segment_min_pair_distance(
     if per_agent:
         return np.sqrt(dist2.min(axis=-1))
     return np.sqrt(dist2.min(axis=(-1, -2)))
-
-
-def _check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """Normalized actions as float64 of ``shape`` ``(E, n, m)``; ``ValueError`` naming the
-    (env, agent) entries that are not numeric, of the wrong shape, or not finite."""
-    raw = np.asarray(action)
-    if raw.dtype.kind not in "biuf":
-        raise ValueError(f"action must be a numeric array of shape {shape}, got dtype {raw.dtype}")
-    if raw.shape != shape:
-        raise ValueError(f"action must have shape {shape} (envs, agents, dim), got {raw.shape}")
-    a = raw if raw.dtype == np.float64 else raw.astype(np.float64)  # read, never written
-    if not np.isfinite(a).all():
-        finite = np.isfinite(a).all(-1)
-        bad = [tuple(int(x) for x in ij) for ij in np.argwhere(~finite)[:8]]
-        raise ValueError(f"action must be finite; non-finite at (env, agent) {bad}")
-    return a
 
 
 def _random_graph(kind: str, n: int, param: float, rng: np.random.Generator) -> gr.Graph:

@@ -1,17 +1,21 @@
-"""PettingZoo ParallelEnv for cooperative set aggregation (``setagg_v0``).
+"""PettingZoo ParallelEnv for cooperative set aggregation (``setagg_v1``).
 
 A thin shell over :class:`setagg_env.batch.BatchCore` with one environment: arrays become
 per-agent dicts at this boundary only. Agents ``agent_0 … agent_{n-1}``.
 
-Observation: float32 ``Box`` of size ``3m + K(2m+2) + S(m+1) + p`` (layout in
-:mod:`setagg_env.batch`). Action: ``Box(-1, 1, (m,), float32)``, torque ``τ = τ_max·a``; a clipped
-action is flagged with ``info["clipped"]``. Reward: see :class:`setagg_env.batch.RewardWeights`.
+Observation: float32 ``Box`` of size ``3m + K(2m+2) + S(2m+1) + p`` (layout in
+:mod:`setagg_env.batch`; ``S(m+1)`` with ``sensed_velocity=False``, the v0 layout). Action:
+``Box(-1, 1, (m,), float32)`` whose meaning the ``action=`` option sets (default: torque
+``τ = τ_max·a``); the action pipeline (:mod:`setagg_env.pipeline`) flags a proposal outside the
+torque box with ``info["clipped"]`` and reports the applied torque in ``info["tau"]``. Reward: see
+:class:`setagg_env.batch.RewardWeights`.
 Episode end: truncation after ``max_cycles`` steps; termination on collision
 (``terminate_on_collision=True``) or divergence (``info["diverged"]``).
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -19,6 +23,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from ._validate import seed_value
 from .batch import BatchCore, EnvConfig
 
 
@@ -26,7 +31,7 @@ class SetAggregationEnv(ParallelEnv):
     """Parallel multi-agent env: n Lagrangian agents, their local sets, a (switching) graph."""
 
     metadata = {
-        "name": "setagg_v0",
+        "name": "setagg_v1",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 20,
         "is_parallelizable": True,
@@ -45,7 +50,8 @@ class SetAggregationEnv(ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         obs_space = spaces.Box(-np.inf, np.inf, (b.layout.size,), np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (b.m,), np.float32)
+        low, high = b.action_map.bounds(b.m)
+        act_space = spaces.Box(low, high, (b.m,), np.float32)
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: act_space for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (b.state_size,), np.float32)
@@ -65,13 +71,15 @@ class SetAggregationEnv(ParallelEnv):
         """Start an episode. ``seed`` reseeds the episode generator (used with ``randomize``);
         ``options`` is accepted for API compatibility and ignored: environment options are
         constructor arguments (``EnvConfig``)."""
+        seed = seed_value("seed", seed)
         self.batch.reset(seeds=[seed] if seed is not None else None)
         self.agents = list(self.possible_agents)
         self._done[:] = False
         obs = self.batch.observe()[0]
         self._last_obs = obs
         self._scene.reset()
-        infos = {a: {} for a in self.agents}
+        extra = self.batch.reset_info()
+        infos = {a: {k: v[0, i].item() for k, v in extra.items()} for a, i in self._items()}
         return {a: obs[i].copy() for a, i in self._items()}, infos
 
     def _items(self):
@@ -88,7 +96,7 @@ class SetAggregationEnv(ParallelEnv):
                 x = np.array([actions[a] for a in self.agents])
             except (TypeError, ValueError):
                 x = None
-            if x is not None and x.dtype.kind in "biuf" and x.shape == (self.batch.n, m):
+            if x is not None and x.dtype.kind in "iuf" and x.shape == (self.batch.n, m):
                 x = x.astype(np.float64)
                 if np.isfinite(x).all():
                     return x[None]
@@ -103,7 +111,7 @@ class SetAggregationEnv(ParallelEnv):
                 raise ValueError(f"missing action for agent {a!r}")
             try:
                 raw = np.asarray(actions[a])
-                if raw.dtype.kind not in "biuf":  # strings, objects, complex: refused
+                if raw.dtype.kind not in "iuf":  # booleans, strings, objects, complex: refused
                     raise TypeError(raw.dtype)
                 x = raw.astype(np.float64)
             except (TypeError, ValueError) as exc:
@@ -130,7 +138,10 @@ class SetAggregationEnv(ParallelEnv):
         # one tolist() per key: Python bool/int/float per agent (or one per env), then rows
         n = self.batch.n
         keys = list(info) + ["t"]
-        cols = [v[0].tolist() if v.ndim == 2 else [v[0].item()] * n for v in info.values()]
+        cols = [
+            v[0].tolist() if v.ndim == 2 else list(v[0]) if v.ndim == 3 else [v[0].item()] * n
+            for v in info.values()
+        ]
         cols.append([float(self.batch.t[0])] * n)
         rows = list(zip(*cols))
         rews = rew[0].tolist()
@@ -261,9 +272,26 @@ def env(scenario: Any = "fixed", render_mode: str | None = None, **options: Any)
     return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **options))
 
 
+def _deprecated_v0(kind: str):
+    """Entry point of the old id ``setagg_env/SetAggregation-v0``: the v0 observation layout
+    (no sensed relative velocities), with a ``DeprecationWarning`` naming the new id."""
+
+    def make(**options: Any):
+        warnings.warn(
+            f"{PETTINGZOO_ID_V0!r} is deprecated: use {PETTINGZOO_ID!r} (observation layout v1 "
+            "adds sensed relative velocities; the v0 id builds sensed_velocity=False)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        options.setdefault("sensed_velocity", False)
+        return (parallel_env if kind == "parallel" else env)(**options)
+
+    return make
+
+
 def _register_pettingzoo() -> None:
-    """Register ``setagg_env/SetAggregation-v0`` in PettingZoo's registries (PettingZoo >= 1.25
-    has ``pettingzoo.register``; older versions have no registry and are skipped)."""
+    """Register :data:`PETTINGZOO_ID` (and the deprecated v0 id) in PettingZoo's registries
+    (PettingZoo >= 1.25 has ``pettingzoo.register``; older versions have none: skipped)."""
     import pettingzoo
 
     register = getattr(pettingzoo, "register", None)
@@ -273,9 +301,24 @@ def _register_pettingzoo() -> None:
         registry = getattr(pettingzoo, f"{kind}_registry", {})
         if PETTINGZOO_ID not in registry:
             register(kind, PETTINGZOO_ID, entry_point=f"setagg_env.env:{fn}")
+        if PETTINGZOO_ID_V0 not in registry:
+            register(kind, PETTINGZOO_ID_V0, entry_point=_deprecated_v0(kind))
 
 
-PETTINGZOO_ID = "setagg_env/SetAggregation-v0"
+# Versioning rule (docs/design.md "Versions"): the version of both ids bumps together whenever a
+# change would alter a trained policy's inputs or outcomes at the same options (observation
+# layout, action meaning, reward, dynamics or episode defaults); the previous id stays registered
+# as a deprecated alias that rebuilds the previous behaviour where an option can.
+PETTINGZOO_ID = "setagg_env/SetAggregation-v1"
+PETTINGZOO_ID_V0 = "setagg_env/SetAggregation-v0"
 _register_pettingzoo()
 
-__all__ = ["PETTINGZOO_ID", "SceneRenderer", "SetAggregationEnv", "env", "parallel_env", "raw_env"]
+__all__ = [
+    "PETTINGZOO_ID",
+    "PETTINGZOO_ID_V0",
+    "SceneRenderer",
+    "SetAggregationEnv",
+    "env",
+    "parallel_env",
+    "raw_env",
+]

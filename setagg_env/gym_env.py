@@ -1,10 +1,11 @@
-"""Gymnasium centralized env (``setagg_env/SetAggregation-v0``): one controller for all agents.
+"""Gymnasium centralized env (``setagg_env/SetAggregationCentral-v1``): one controller for all agents.
 
 A thin shell over :class:`setagg_env.batch.BatchCore` with one environment, taking the same
 options as the PettingZoo env (:meth:`setagg_env.batch.EnvConfig.from_options`).
 
-- Action: ``Box(-1, 1, (n·m,), float32)``, every agent's normalized torque, agent-major
-  (``action.reshape(n, m)[i]`` is agent i's; ``τ = τ_max·a``).
+- Action: ``Box(low, high, (n·m,), float32)``, every agent's action, agent-major
+  (``action.reshape(n, m)[i]`` is agent i's), meaning set by the ``action=`` option (default
+  torque ``τ = τ_max·a``), through the same action pipeline as the PettingZoo env.
 - Observation: float32 vector of size ``3nm + n(n−1)/2 + 1`` (a Markov state, since the graph
   may switch or be drawn per episode):
 
@@ -30,16 +31,19 @@ options as the PettingZoo env (:meth:`setagg_env.batch.EnvConfig.from_options`).
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from ._validate import seed_value
 from .batch import BatchCore, EnvConfig
 from .env import SceneRenderer
 
-GYM_ID = "setagg_env/SetAggregation-v0"
+GYM_ID = "setagg_env/SetAggregationCentral-v1"
+GYM_ID_V0 = "setagg_env/SetAggregation-v0"  # deprecated: the same id string as PettingZoo's v0
 
 
 def central_observation_space(b: BatchCore) -> spaces.Box:
@@ -69,7 +73,8 @@ class SetAggregationGymEnv(gymnasium.Env):
         self.observation_space = central_observation_space(b)
         nm = b.n * b.m
         n_edges = b.n * (b.n - 1) // 2
-        self.action_space = spaces.Box(-1.0, 1.0, (nm,), np.float32)
+        low, high = b.action_map.bounds(b.m)
+        self.action_space = spaces.Box(np.tile(low, b.n), np.tile(high, b.n), (nm,), np.float32)
         self.obs_slices = {
             "q": slice(0, nm),
             "qd": slice(nm, 2 * nm),
@@ -85,19 +90,22 @@ class SetAggregationGymEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """``options`` is accepted for API compatibility and ignored (options are constructor
         arguments)."""
+        seed = seed_value("seed", seed)
         super().reset(seed=seed)
         self.batch.reset(seeds=[seed] if seed is not None else None)
         self._scene.reset()
         if self.render_mode == "human":
             self._scene.render()
-        return self._obs(), {"t": float(self.batch.t[0])}
+        info: dict[str, Any] = {k: v[0] for k, v in self.batch.reset_info().items()}
+        info["t"] = float(self.batch.t[0])
+        return self._obs(), info
 
     def step(self, action: Any):
         nm = self.n * self.m
         a = np.asarray(action)
         if a.shape != (nm,):
             raise ValueError(f"action must have shape ({nm},) (n*m), got {a.shape}")
-        # dtype and finiteness are checked by the core, naming the agents
+        # dtype and finiteness are checked by the core's pipeline, naming the agents
         _, rew, term, trunc, info = self.batch.step(a.reshape(1, self.n, self.m))
         self._scene.record(info["collided"][0])
         out_info: dict[str, Any] = {}
@@ -120,15 +128,36 @@ class SetAggregationGymEnv(gymnasium.Env):
         self._scene.close()
 
 
+def _warn_v0() -> None:
+    warnings.warn(
+        f"{GYM_ID_V0!r} is deprecated in Gymnasium's registry: use {GYM_ID!r} (the same "
+        "centralized env; the PettingZoo env is setagg_env/SetAggregation-v1)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+
+
+def make_v0(**options: Any) -> SetAggregationGymEnv:
+    """Entry point of the deprecated id :data:`GYM_ID_V0` (warns, then builds the v1 env)."""
+    _warn_v0()
+    return SetAggregationGymEnv(**options)
+
+
 def register() -> None:
-    """Register :data:`GYM_ID` with Gymnasium (idempotent); no ``max_episode_steps``: the env
-    truncates itself after ``max_cycles``."""
+    """Register :data:`GYM_ID` (and the deprecated :data:`GYM_ID_V0`) with Gymnasium
+    (idempotent); no ``max_episode_steps``: the env truncates itself after ``max_cycles``."""
     if GYM_ID not in gymnasium.registry:
         gymnasium.register(
             id=GYM_ID,
             entry_point="setagg_env.gym_env:SetAggregationGymEnv",
             vector_entry_point="setagg_env.vec_env:SetAggVectorEnv",
         )
+    if GYM_ID_V0 not in gymnasium.registry:
+        gymnasium.register(
+            id=GYM_ID_V0,
+            entry_point="setagg_env.gym_env:make_v0",
+            vector_entry_point="setagg_env.vec_env:make_vec_v0",
+        )
 
 
-__all__ = ["GYM_ID", "SetAggregationGymEnv", "register"]
+__all__ = ["GYM_ID", "GYM_ID_V0", "SetAggregationGymEnv", "register"]

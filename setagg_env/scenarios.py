@@ -103,10 +103,11 @@ class Scenario:
     def m(self) -> int:
         return self.dynamics.dim
 
-    def core(self, shift: np.ndarray | None = None):
+    def core(self, shift: np.ndarray | None = None, backend: str = "auto"):
+        """The batched core (:class:`setagg_env.sim.Core`) of this scenario."""
         from .sim import Core
 
-        return Core(self.dynamics, self.sets, self.graph, shift=shift)
+        return Core(self.dynamics, self.sets, self.graph, shift=shift, backend=backend)
 
     def x0(self) -> st.Intersection | None:
         """X_0 = ∩ X_i (None where a set is non-convex: the paper's X_0 is then undefined)."""

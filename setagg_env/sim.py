@@ -21,7 +21,21 @@ class Core:
     """Scenario arrays made once: model, per-agent sets (with an optional per-env ``shift``),
     graph. Every method is array in, array out, batched over ``(E, n, m)``."""
 
-    def __init__(self, model: Any, sets: Any, graph: Any, shift: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        model: Any,
+        sets: Any,
+        graph: Any,
+        shift: np.ndarray | None = None,
+        backend: str = "auto",
+    ) -> None:
+        """``backend``: ``"auto"`` (numba where installed, unless ``SETAGG_NUMBA=0``),
+        ``"numba"`` or ``"numpy"`` (the numpy integrator of the same model)."""
+        if backend not in ("auto", "numpy", "numba"):
+            raise ValueError(f"backend must be 'auto', 'numpy' or 'numba', got {backend!r}")
+        if backend == "numba" and not _fast.ENABLED:
+            raise ValueError("backend='numba' needs numba installed (and SETAGG_NUMBA unset)")
+        self.backend = backend
         self.model = model
         self.sets = sets
         self.graph = graph
@@ -32,7 +46,7 @@ class Core:
         self._A0 = graph.adjacency(0.0) if self.graph_fixed else None
         self._time_varying = (not self.graph_fixed) and not hasattr(graph, "mode")
         # the compiled step (numba, optional: setagg_env._fast) where it covers model and sets
-        self._fast = _fast.plan(model, sets) if shift is None else None
+        self._fast = _fast.plan(model, sets) if shift is None and backend != "numpy" else None
 
     # -- pieces
     def offset(self, q: np.ndarray) -> np.ndarray:

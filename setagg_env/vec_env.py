@@ -18,7 +18,9 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from ._validate import seed_value
 from .batch import BatchCore, EnvConfig
+from .pipeline import check_action
 
 
 class _Shared:
@@ -42,7 +44,8 @@ class SetAggVecEnv(VecEnv):
         self.n_envs, self.n_agents = b.num_envs, b.n
         self._shared = _Shared(b, render_mode)
         obs_space = spaces.Box(-np.inf, np.inf, (b.layout.size,), np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (b.m,), np.float32)
+        low, high = b.action_map.bounds(b.m)
+        act_space = spaces.Box(low, high, (b.m,), np.float32)
         super().__init__(self.n_envs * self.n_agents, obs_space, act_space)
         self._actions: np.ndarray | None = None
         self._ep_return = np.zeros((self.n_envs, self.n_agents))
@@ -60,20 +63,10 @@ class SetAggVecEnv(VecEnv):
         return self.batch.observe().reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
-        raw = np.asarray(actions)
-        if raw.dtype.kind not in "biuf":  # strings, objects, complex: refused
-            raise ValueError(
-                f"actions must be a numeric array of shape ({self.num_envs}, {self.batch.m}) "
-                f"(one row per slot), got dtype {raw.dtype}"
-            )
-        a = raw.astype(np.float64)
-        if a.shape != (self.num_envs, self.batch.m):
-            raise ValueError(
-                f"actions must have shape ({self.num_envs}, {self.batch.m}), got {a.shape}"
-            )
-        if not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.isfinite(a).all(-1))
-            raise ValueError(f"actions of slots {bad.tolist()} are not finite")
+        """``actions (num_envs·n, m)``: one row per slot (validated by the core's pipeline)."""
+        a = check_action(
+            actions, (self.num_envs, self.batch.m), name="actions (slots, dim)", rows="slots"
+        )
         self._actions = a.reshape(self.n_envs, self.n_agents, -1)
 
     def step_wait(self):
@@ -87,6 +80,12 @@ class SetAggVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{} for _ in range(E * n)]
         for s in np.flatnonzero(info["clipped"].reshape(-1)):  # out-of-range actions: flagged
             infos[s]["clipped"] = True
+        if "filter_active" in info:  # the safety filter's report, per slot
+            act = info["filter_active"].reshape(-1).tolist()
+            cor = info["filter_correction"].reshape(-1).tolist()
+            inf = info["filter_infeasible"].reshape(-1).tolist()
+            for s, (x, y, z) in enumerate(zip(act, cor, inf)):
+                infos[s].update(filter_active=x, filter_correction=y, filter_infeasible=z)
         if np.any(done_env):
             done_idx = np.flatnonzero(done_env)
             for e in done_idx:
@@ -138,7 +137,7 @@ class SetAggVecEnv(VecEnv):
 
 class SetAggVectorEnv(gymnasium.vector.VectorEnv):
     """Gymnasium ``VectorEnv`` of the centralized env (``gymnasium.make_vec`` of
-    ``setagg_env/SetAggregation-v0``): the same observation as the single env
+    ``setagg_env/SetAggregationCentral-v1``): the same observation as the single env
     (:meth:`BatchCore.central_obs`), action = all torques ``(num_envs, n·m)``, reward = mean
     agent reward. Autoreset: ``SAME_STEP`` (the final
     observation is in ``infos["final_obs"]``)."""
@@ -155,7 +154,10 @@ class SetAggVectorEnv(gymnasium.vector.VectorEnv):
         from .gym_env import central_observation_space
 
         self.single_observation_space = central_observation_space(b)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (b.n * b.m,), np.float32)
+        low, high = b.action_map.bounds(b.m)
+        self.single_action_space = spaces.Box(
+            np.tile(low, b.n), np.tile(high, b.n), (b.n * b.m,), np.float32
+        )
         self.observation_space = gymnasium.vector.utils.batch_space(
             self.single_observation_space, self.num_envs
         )
@@ -165,19 +167,31 @@ class SetAggVectorEnv(gymnasium.vector.VectorEnv):
         self.render_mode = None
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):
+        """``seed``: ``None``, one int (env e gets ``seed + e``) or one entry (int or ``None``)
+        per env, as Gymnasium's sync vector env takes it."""
         if seed is None:
             seeds = None
-        elif isinstance(seed, int):
-            seeds = [seed + e for e in range(self.num_envs)]
-        else:
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            s0 = seed_value("seed", seed)
+            seeds = [s0 + e for e in range(self.num_envs)]
+        elif isinstance(seed, list | tuple | np.ndarray):
             seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"seed: a list of seeds must have one entry per env ({self.num_envs}), "
+                    f"got {len(seeds)}"
+                )
+        else:
+            raise ValueError(f"seed must be None, an int or a list of ints, got {seed!r}")
         self.batch.reset(seeds=seeds)
-        return self.batch.central_obs(), {}
+        return self.batch.central_obs(), dict(self.batch.reset_info())
 
     def step(self, actions: np.ndarray):
         b = self.batch
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, b.n, b.m)
-        _, rew, term, trunc, info = b.step(a)
+        a = check_action(
+            actions, (self.num_envs, b.n * b.m), name="actions (envs, n*m)", rows="envs"
+        )
+        _, rew, term, trunc, info = b.step(a.reshape(self.num_envs, b.n, b.m), checked=True)
         obs = b.central_obs()
         infos: dict[str, Any] = {}
         done = term | trunc
@@ -191,4 +205,12 @@ class SetAggVectorEnv(gymnasium.vector.VectorEnv):
         return obs, rew.mean(-1), term.copy(), trunc.copy(), infos
 
 
-__all__ = ["SetAggVecEnv", "SetAggVectorEnv"]
+def make_vec_v0(**options: Any) -> SetAggVectorEnv:
+    """Vector entry point of the deprecated Gymnasium id ``setagg_env/SetAggregation-v0``."""
+    from .gym_env import _warn_v0
+
+    _warn_v0()
+    return SetAggVectorEnv(**options)
+
+
+__all__ = ["SetAggVecEnv", "SetAggVectorEnv", "make_vec_v0"]

@@ -24,9 +24,8 @@ CASES = [
 
 
 def _pair(name: str, options: dict, E: int = 3) -> tuple[BatchCore, BatchCore]:
-    fast = BatchCore(scenario=name, num_envs=E, **options)
-    plain = BatchCore(scenario=name, num_envs=E, **options)
-    plain._fast_env = False
+    fast = BatchCore(scenario=name, num_envs=E, backend="numba", **options)
+    plain = BatchCore(scenario=name, num_envs=E, backend="numpy", **options)
     for b in (fast, plain):
         b.reset(seeds=list(range(E)))
     return fast, plain

@@ -53,8 +53,7 @@ def test_min_pair_distance_paths_agree(n, E):
 @pytest.mark.parametrize("name", ["fixed", "collision-complete", "collision-star"])
 def test_compiled_core_equals_numpy(name):
     sc = sa.make_scenario(name)
-    fast, plain = sc.core(), sc.core()
-    plain._fast = None
+    fast, plain = sc.core(backend="numba"), sc.core(backend="numpy")
     assert fast._fast is not None
     law = sc.law
     barrier = (law.R, law.r) if law.avoids_collisions else None
@@ -86,8 +85,7 @@ def test_compiled_cell_list_equals_all_pairs():
         rng.normal(size=(n, 2)),
         ctl.CollisionAvoiding(k=1.0, R=2.0, r=0.2),
     )
-    fast, plain = sc.core(), sc.core()
-    plain._fast = None
+    fast, plain = sc.core(backend="numba"), sc.core(backend="numpy")
     q, qd = sc.q0[None], sc.qd0[None]
     a = fast.rk4_law(sc.law, 0.0, q, qd, 1e-3)
     b = plain.rk4_law(sc.law, 0.0, q, qd, 1e-3)
@@ -137,8 +135,7 @@ def test_block_kernel_equals_numpy_and_scalar_kernel(case, E):
     """The vectorised block kernel (E ≥ BLOCK_MIN_E; 300 envs = 2 full blocks and a ragged one)
     gives the numpy stages' step and the per-env compiled kernel's, over many envs."""
     sc = _mixed_collision_scenario() if case == "mixed" else sa.make_scenario(case)
-    fast, plain = sc.core(), sc.core()
-    plain._fast = None
+    fast, plain = sc.core(backend="numba"), sc.core(backend="numpy")
     rng = np.random.default_rng(1)
     jitter = 3.0 if case == "fixed" else 0.3  # collision cases: pairs stay > r apart
     q = sc.q0 + rng.uniform(-jitter, jitter, (E, sc.n, 2))
@@ -178,3 +175,34 @@ def test_compiled_offset_equals_sets_offset():
     x = np.random.default_rng(5).uniform(-6, 6, (7, 12, 2))
     x[0, 0] = sc.sets.sets[0].center  # the ball's centre: factor 0, finite
     np.testing.assert_array_equal(_fast.offset(sc.core()._fast, x), sc.sets.offset(x))
+
+
+_CACHE_ORDER_SCRIPT = """
+import numpy as np, setagg_env as sa
+sc = sa.make_scenario("fixed")
+core = sc.core(backend="numba")
+if {block_first}:  # compile (and cache) the fastmath block kernel's helpers first
+    q = np.broadcast_to(sc.q0, (256, sc.n, sc.m)).copy()
+    core.step_law(sc.law, 0.0, q, np.zeros_like(q), 0.01)
+q = np.broadcast_to(sc.q0, (2, sc.n, sc.m)).copy()
+tau = np.random.default_rng(0).uniform(-20, 20, q.shape)
+qd = np.random.default_rng(1).normal(size=q.shape)
+x = core.rk4_hold(q, qd, tau, 0.01)
+y = sc.core(backend="numpy").rk4_hold(q, qd, tau, 0.01)
+assert all(np.array_equal(a, b) for a, b in zip(x, y)), "libm kernel differs from numpy"
+"""
+
+
+@pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
+def test_numba_cache_keeps_fastmath_and_exact_compilations_apart(tmp_path):
+    """numba's on-disk cache keys a function by name and signature, not by its fastmath flags:
+    the block kernel's fastmath helpers must not be served to the exact (libm, bitwise numpy)
+    kernel in a later process sharing the cache."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    for block_first in (True, False):  # the second process loads what the first one cached
+        code = _CACHE_ORDER_SCRIPT.format(block_first=block_first)
+        subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=600)

@@ -19,10 +19,7 @@ PATHS = ["compiled", "numpy"] if _fast.ENABLED else ["numpy"]
 
 
 def _core(sc: sa.Scenario, path: str):
-    core = sc.core()
-    if path == "numpy":
-        core._fast = None
-    return core
+    return sc.core(backend="numpy" if path == "numpy" else "numba")
 
 
 def _jittered(sc: sa.Scenario, E: int, seed: int = 0, amp: float = 0.3):

@@ -1,0 +1,140 @@
+"""The action pipeline's contract (setagg_env.pipeline), one for every shell: validation,
+clip flag before any correction, applied torque in info, effort on the applied torque, backends,
+seeds, registry ids and the sensed relative-velocity field."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pettingzoo
+import pytest
+
+import setagg_env as sa
+from setagg_env import _fast
+from setagg_env.batch import BatchCore
+from setagg_env.env import PETTINGZOO_ID, PETTINGZOO_ID_V0
+from setagg_env.gym_env import GYM_ID, GYM_ID_V0
+from setagg_env.pipeline import check_action
+
+needs_numba = pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
+
+
+def _core(**kw):
+    b = BatchCore(num_envs=2, **{"scenario": "fixed", "randomize": True, **kw})
+    b.reset(seeds=[0, 1])
+    return b
+
+
+@pytest.mark.parametrize("backend", ["numpy", pytest.param("numba", marks=needs_numba)])
+def test_clip_flag_applied_torque_and_effort(backend):
+    b = _core(backend=backend)
+    a = np.zeros((2, b.n, b.m))
+    a[0, 0] = [3.0, -0.5]  # outside the box on one joint
+    a[1, 2] = [0.25, 1.0]  # on the boundary: not clipped
+    _, _, _, _, info = b.step(a)
+    assert info["clipped"][0, 0] and info["clipped"].sum() == 1
+    np.testing.assert_allclose(info["tau"][0, 0], [b.tau_max, -0.5 * b.tau_max])
+    np.testing.assert_allclose(info["tau"][1, 2], [0.25 * b.tau_max, b.tau_max])
+    u = info["tau"] / b.tau_max
+    want = -b.dt * b.reward_w.effort * np.einsum("...m,...m->...", u, u)
+    np.testing.assert_allclose(info["r_effort"], want, rtol=1e-12, atol=1e-15)
+
+
+@needs_numba
+def test_backends_agree():
+    fast, plain = _core(backend="numba"), _core(backend="numpy")
+    assert fast.backend == "numba" and plain.backend == "numpy"
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a = rng.uniform(-1.5, 1.5, fast.q.shape)
+        o1, r1, *_ = fast.step(a)
+        o2, r2, *_ = plain.step(a)
+        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-6)  # float32 observations
+        np.testing.assert_allclose(r1, r2, rtol=1e-12, atol=1e-12)
+
+
+def test_backend_option_refused():
+    with pytest.raises(ValueError, match="backend"):
+        BatchCore(scenario="fixed", backend="cuda")
+
+
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        (np.zeros((2, 8, 2), dtype=bool), "boolean"),
+        (np.zeros((16, 2)), "shape"),
+        (np.full((2, 8, 2), np.nan), "finite"),
+        (np.array([["a"] * 2] * 8), "numeric"),
+    ],
+)
+def test_check_action_refuses(action, match):
+    with pytest.raises(ValueError, match=match):
+        check_action(action, (2, 8, 2))
+
+
+def test_step_before_reset_refused():
+    b = BatchCore(scenario="fixed")
+    with pytest.raises(RuntimeError, match="reset"):
+        b.step(np.zeros((1, b.n, b.m)))
+
+
+def test_vector_env_actions_and_seeds():
+    v = gymnasium.make_vec(GYM_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    u = v.unwrapped if hasattr(v, "unwrapped") else v
+    with pytest.raises(ValueError, match="seed"):
+        u.reset(seed=[1, 2])
+    o1, _ = u.reset(seed=np.int64(7))
+    o2, _ = u.reset(seed=7)
+    np.testing.assert_array_equal(o1, o2)
+    with pytest.raises(ValueError, match="actions"):
+        u.step(np.zeros((16, 3)))  # the right element count, the wrong shape
+    with pytest.raises(ValueError, match="actions"):
+        u.step(np.zeros((3, 16), dtype=bool))
+    u.step(np.zeros((3, 16)))
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "0", True])
+def test_bad_seeds_name_seed(seed):
+    e = sa.parallel_env(scenario="fixed", randomize=True)
+    with pytest.raises(ValueError, match="seed"):
+        e.reset(seed=seed)
+    g = gymnasium.make(GYM_ID, scenario="fixed", randomize=True)
+    with pytest.raises(ValueError, match="seed"):
+        g.reset(seed=seed)
+
+
+def test_registry_ids_distinct_and_v0_deprecated():
+    assert PETTINGZOO_ID != GYM_ID
+    p = pettingzoo.make("parallel", PETTINGZOO_ID, scenario="collision-star")
+    g = gymnasium.make(GYM_ID, scenario="collision-star")
+    assert p.metadata["name"] == "setagg_v1" and g.unwrapped.n == p.batch.n
+    with pytest.warns(DeprecationWarning, match="SetAggregation-v1"):
+        old = pettingzoo.make("parallel", PETTINGZOO_ID_V0, scenario="collision-star")
+    L0, L1 = old.batch.layout, p.batch.layout
+    assert L1.size - L0.size == L1.S * L1.m  # v0 has no sensed relative velocities
+    with pytest.warns(DeprecationWarning, match="SetAggregationCentral-v1"):
+        gymnasium.make(GYM_ID_V0, scenario="fixed")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        pettingzoo.make("parallel", PETTINGZOO_ID, scenario="fixed")
+
+
+@pytest.mark.parametrize("backend", ["numpy", pytest.param("numba", marks=needs_numba)])
+def test_sensed_relative_velocity(backend):
+    b = BatchCore(
+        num_envs=2, scenario="collision-star", randomize={"q0_range": 3.0, "qd0_range": 2.0},
+        backend=backend,
+    )  # fmt: skip
+    b.reset(seeds=[4, 5])
+    f = b.layout.decode(b.observe(dtype=np.float64))
+    rel = b.q[:, :, None] - b.q[:, None]  # (E, i, j, m): q_i - q_j
+    relv = b.qd[:, :, None] - b.qd[:, None]
+    d2 = np.einsum("eijm,eijm->eij", rel, rel) + np.where(np.eye(b.n, dtype=bool), np.inf, 0.0)
+    order = np.argsort(d2, axis=-1, kind="stable")[..., : b.layout.S]
+    near = np.take_along_axis(d2, order, axis=-1) < b.R**2
+    want = np.take_along_axis(relv, order[..., None], axis=2) * near[..., None]
+    assert near.any() and (~near).any()
+    np.testing.assert_allclose(f["sensed_rel_vel"], want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(f["sensed_mask"], near)
