@@ -4,7 +4,7 @@
     python benchmarks/scaling.py --scenario far     # the earlier generator, for comparison
     python benchmarks/scaling.py --n 64 4096 --numpy --json out.json
 
-What is timed: ``Core.step_law`` (dt = 0.01, its step-size control, SPEC §7) over the first
+What is timed: ``Core.step_law`` (dt = 0.01, its step-size control, spec §7) over the first
 ``--window`` control periods from t = 0, repeated from the initial state until ``--seconds``
 have passed (at least once), so every n is timed over the same stretch of its dynamics. (The
 earlier script ran each n from t = 0 for a fixed wall time: n = 64 was then timed mostly at

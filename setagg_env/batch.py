@@ -5,7 +5,7 @@ thin shells around :class:`BatchCore`; observations, rewards and flags are compu
 once, for every env and agent, with no Python loop over either.
 
 Observation of agent i (float32, in this order; ``K`` neighbour slots, ``S`` sensed slots,
-``p`` model parameters; SPEC §6 — only what agent i may know):
+``p`` model parameters; spec §6 — only what agent i may know):
 
 =======================  =========  =====================================================
 field                    size       meaning
@@ -377,6 +377,25 @@ class ObsLayout:
 # --------------------------------------------------------------------------- core
 
 
+@dataclass(frozen=True)
+class EnvState:
+    """The core's state, read-only (``BatchCore.state_view()``): views whose arrays cannot be
+    written, so a reader cannot change an episode by accident."""
+
+    q: np.ndarray  # (E, n, m)
+    qd: np.ndarray  # (E, n, m)
+    t: np.ndarray  # (E,) time [s]
+    steps: np.ndarray  # (E,) control periods since the reset
+    shift: np.ndarray  # (E, 1, m) the episode's translation of the sets (zeros without one)
+    A: np.ndarray  # (E, n, n) current adjacency
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 @dataclass
 class StepInfo:
     """Per-env, per-agent arrays reported in ``info``."""
@@ -434,6 +453,8 @@ class BatchCore:
         self.t = np.zeros(E)
         self.steps = np.zeros(E, dtype=np.int64)
         self.started = np.zeros(E, dtype=bool)  # reset() since construction
+        self.q_start = np.zeros((E, n, m))  # each episode's initial state
+        self.qd_start = np.zeros((E, n, m))
         self.shift = np.zeros((E, 1, m))
         self.A_env: np.ndarray | None = None  # (E, n, n) per-episode graphs
         self.rngs = [np.random.default_rng() for _ in range(E)]
@@ -491,6 +512,38 @@ class BatchCore:
         self.t[idx] = 0.0
         self.steps[idx] = 0
         self.started[idx] = True
+        self.q_start[idx] = self.q[idx]
+        self.qd_start[idx] = self.qd[idx]
+
+    def state_view(self) -> EnvState:
+        """The current state as read-only arrays (:class:`EnvState`)."""
+        A = self.adjacency()
+        return EnvState(
+            *(
+                _read_only(np.asarray(x))
+                for x in (self.q, self.qd, self.t, self.steps, self.shift, A)
+            )
+        )
+
+    def episode_scenario(self, e: int = 0) -> Scenario:
+        """Env ``e``'s current episode as a :class:`Scenario` (its sampled start, sets moved by
+        its shift, its drawn graph), so the same start runs in ``sa.simulate`` too."""
+        from . import graphs as gr_
+
+        e = int(e)
+        sc = self.scenario
+        shift = self.shift[e, 0]
+        sets = (
+            st.AgentSets([s.translate(shift) for s in sc.sets])
+            if self.rand is not None and np.any(shift != 0)
+            else sc.sets
+        )
+        graph = gr_.from_adjacency(self.A_env[e]) if self.A_env is not None else sc.graph
+        return Scenario(
+            dynamics=sc.dynamics, sets=sets, graph=graph, q0=self.q_start[e].copy(),
+            qd0=self.qd_start[e].copy(), law=sc.law, t_final=self.max_cycles * self.dt,
+            dt=sc.dt, name=f"{sc.name}[episode]", description=sc.description,
+        )  # fmt: skip
 
     def reset_info(self) -> dict[str, np.ndarray]:
         """Per-env, per-agent arrays for the reset's ``info``: with the safety filter,

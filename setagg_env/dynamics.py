@@ -1,4 +1,4 @@
-"""Lagrangian agent models  M(q) q̈ + C(q, q̇) q̇ = τ  (SPEC §1), batched over leading axes.
+"""Lagrangian agent models  M(q) q̈ + C(q, q̇) q̇ = τ  (spec §1), batched over leading axes.
 
 Shapes: ``q``, ``qd``, ``tau`` are ``(..., n, m)``; ``M`` and ``C`` return ``(..., n, m, m)``.
 A user model only needs ``dim``, ``M`` and ``C``; :class:`Lagrangian` supplies ``accel``.
@@ -54,7 +54,7 @@ class Lagrangian:
         return np.linalg.solve(self.M(q), rhs[..., None])[..., 0]
 
     def params(self, n: int) -> np.ndarray:
-        """Model parameters per agent ``(n, p)`` (part of agent i's observation, SPEC §6)."""
+        """Model parameters per agent ``(n, p)`` (part of agent i's observation, spec §6)."""
         return np.zeros((n, 0))
 
     def from_params(self, params: np.ndarray) -> Lagrangian:
@@ -94,7 +94,7 @@ def arm_qdd(t1, t2, t3, qy, vx, vy, tx, ty):
 
 
 class TwoLinkArm(Lagrangian):
-    """The paper's two-link planar arm (SPEC §1), ``θ`` of shape ``(3,)`` or ``(n, 3)``.
+    """The paper's two-link planar arm (spec §1), ``θ`` of shape ``(3,)`` or ``(n, 3)``.
 
     ``M11 = θ1 + 2θ2 cos q_y``, ``M12 = θ3 + θ2 cos q_y``, ``M22 = θ3``;
     ``C = θ2 sin q_y [[−q̇_y, −(q̇_x + q̇_y)], [q̇_x, 0]]``.
@@ -257,7 +257,7 @@ def dynamics_from_dict(d: dict[str, Any]) -> Lagrangian:
 
 
 def min_mass_eigenvalue(model: Lagrangian, n: int = 1) -> float:
-    """Smallest eigenvalue of ``M(q)`` over a grid of configurations (SPEC §7 step-size bound)."""
+    """Smallest eigenvalue of ``M(q)`` over a grid of configurations (spec §7 step-size bound)."""
     if isinstance(model, TwoLinkArm):
         qy = np.linspace(-np.pi, np.pi, 361)
         q = np.zeros((qy.size, n, 2))

@@ -1,4 +1,4 @@
-"""SPEC §1 properties of every model: M symmetric positive definite, Ṁ − 2C skew-symmetric."""
+"""spec §1 properties of every model: M symmetric positive definite, Ṁ − 2C skew-symmetric."""
 
 import numpy as np
 import pytest
@@ -64,7 +64,7 @@ def test_coriolis_bound():
 
 
 def test_light_second_link_eigenvalue():
-    """SPEC §7: the smallest eigenvalue of the arm's M is about 0.027."""
+    """spec §7: the smallest eigenvalue of the arm's M is about 0.027."""
     assert min_mass_eigenvalue(TwoLinkArm()) == pytest.approx(0.027, abs=0.002)
 
 

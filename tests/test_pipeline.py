@@ -138,3 +138,42 @@ def test_sensed_relative_velocity(backend):
     assert near.any() and (~near).any()
     np.testing.assert_allclose(f["sensed_rel_vel"], want, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(f["sensed_mask"], near)
+
+
+def test_state_view_is_read_only_and_current():
+    b = _core()
+    v = b.state_view()
+    with pytest.raises(ValueError, match="read-only"):
+        v.q[0, 0, 0] = 1.0
+    np.testing.assert_array_equal(v.q, b.q)
+    b.step(np.zeros(b.q.shape))
+    assert b.state_view().steps.tolist() == [1, 1]
+
+
+def test_episode_scenario_replays_the_sampled_start():
+    """The sampled episode as a Scenario: the same start, sets and graph, so an env built on it
+    (and sa.simulate) starts exactly where the randomized env did."""
+    b = BatchCore(
+        num_envs=2, scenario="fixed",
+        randomize={"set_shift": 2.0, "graph": "erdos_renyi", "graph_param": 0.6},
+    )  # fmt: skip
+    b.reset(seeds=[5, 6])
+    start_q = b.q[1].copy()
+    b.step(np.zeros(b.q.shape))
+    sc = b.episode_scenario(1)
+    np.testing.assert_array_equal(sc.q0, start_q)
+    r = BatchCore(num_envs=1, scenario=sc)
+    r.reset()
+    np.testing.assert_array_equal(r.adjacency()[0], b.adjacency()[1])
+    b2 = BatchCore(
+        num_envs=2,
+        scenario="fixed",
+        randomize={"set_shift": 2.0, "graph": "erdos_renyi", "graph_param": 0.6},
+    )
+    b2.reset(seeds=[5, 6])
+    np.testing.assert_allclose(r.offset(r.q)[0], b2.offset(b2.q)[1], atol=1e-12)
+    a = np.random.default_rng(0).uniform(-1, 1, (2, b.n, b.m))
+    _, r1, *_ = r.step(a[1:])
+    _, r2, *_ = b2.step(a)
+    np.testing.assert_allclose(r.q[0], b2.q[1], atol=1e-12)
+    np.testing.assert_allclose(r1[0], r2[1], atol=1e-9)  # the same reward: sets, X0, graph

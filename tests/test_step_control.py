@@ -1,4 +1,4 @@
-"""control3's step-size control (SPEC §7, ``Core.step_law``): per-env step sizes (a batch
+"""control3's step-size control (spec §7, ``Core.step_law``): per-env step sizes (a batch
 steps each env as it would step alone), the barrier never jumped, accuracy against DOP853,
 and the gap test's displacement bound deciding as the exact test would."""
 
