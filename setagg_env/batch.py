@@ -72,6 +72,11 @@ class Randomization:
                 f"randomize.graph must be one of {list(RANDOM_GRAPHS)}, got {self.graph!r}"
             )
         positive("randomize.graph_param", self.graph_param)
+        if self.graph == "erdos_renyi" and self.graph_param > 1:
+            raise ValueError(
+                "randomize.graph_param is the edge probability p of erdos_renyi and must be in "
+                f"(0, 1], got {self.graph_param!r}"
+            )
         if self.min_separation is not None:
             positive("randomize.min_separation", self.min_separation)
 
@@ -189,27 +194,7 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
             f"sensing_radius must be > safety_radius (R > r > 0), got R={out['R']}, r={out['r']}"
         )
     _check_scenario(sc, law, out["randomize"], out["r"])
-    n = sc.n
-    if cfg.neighbor_slots is None:
-        if out["randomize"] is not None and out["randomize"].graph is not None:
-            out["K"] = n - 1
-        else:
-            modes = (
-                sc.graph.graphs
-                if hasattr(sc.graph, "graphs")
-                else [getattr(sc.graph, "graph", sc.graph)]
-            )
-            out["K"] = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
-    else:
-        out["K"] = positive_int("neighbor_slots", cfg.neighbor_slots, minimum=0)
-    if cfg.sensed_slots is None:
-        out["S"] = 0 if out["R"] is None else n - 1
-    else:
-        out["S"] = positive_int("sensed_slots", cfg.sensed_slots, minimum=0)
-        if out["S"] > 0 and out["R"] is None:
-            raise ValueError(
-                "sensed_slots > 0 needs a sensing_radius (the scenario's law has no R)"
-            )
+    out["K"], out["S"] = _slots(cfg, sc, out["randomize"], out["R"])
     if not isinstance(cfg.terminate_on_collision, bool):
         raise ValueError(
             f"terminate_on_collision must be a bool, got {cfg.terminate_on_collision!r}"
@@ -224,7 +209,140 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
             f"state_bound must be <= 1e30 (observations are float32), got {cfg.state_bound!r}"
         )
     out["eps"] = positive("eps", cfg.eps)
+    rz_ = out["randomize"]
+    _check_starts(sc, rz_, out["state_bound"], _min_separation(rz_, law, out["r"]))
     return out
+
+
+def _slots(cfg: EnvConfig, sc: Scenario, rz: Randomization | None, R: float | None):
+    """``(K, S)``: neighbour and sensed slots (defaults, or the options checked against n − 1)."""
+    n = sc.n
+    if cfg.neighbor_slots is None:
+        if rz is not None and rz.graph is not None:
+            K = n - 1
+        else:
+            modes = (
+                sc.graph.graphs
+                if hasattr(sc.graph, "graphs")
+                else [getattr(sc.graph, "graph", sc.graph)]
+            )
+            K = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
+    else:
+        K = _slot_count("neighbor_slots", cfg.neighbor_slots, n)
+    if cfg.sensed_slots is None:
+        S = 0 if R is None else n - 1
+    else:
+        S = _slot_count("sensed_slots", cfg.sensed_slots, n)
+        if S > 0 and R is None:
+            raise ValueError(
+                "sensed_slots > 0 needs a sensing_radius (the scenario's law has no R)"
+            )
+    return K, S
+
+
+def _slot_count(name: str, value: Any, n: int) -> int:
+    """A slot option: an integer in ``[0, n − 1]`` (agent i has at most n − 1 others)."""
+    k = positive_int(name, value, minimum=0)
+    if k > max(n - 1, 0):
+        raise ValueError(
+            f"{name} must be <= n - 1 = {n - 1} (agent i has at most {n - 1} other agents; "
+            f"more slots would always be empty), got {value!r}"
+        )
+    return k
+
+
+def _min_separation(rz: Randomization | None, law: Any, r: float | None) -> float | None:
+    """The smallest initial pair distance of a drawn episode: ``randomize.min_separation``, else
+    ``2 r`` under a collision-avoiding law, else none."""
+    if rz is None:
+        return None
+    if rz.min_separation is None and r is not None and law is not None and law.avoids_collisions:
+        return 2.0 * r
+    return rz.min_separation
+
+
+def _check_starts(
+    sc: Scenario, rz: Randomization | None, bound: float, min_sep: float | None
+) -> None:
+    """Initial states the env can run: inside ``state_bound`` (beyond it an episode would end at
+    step 1; ``state_bound <= 1e30`` keeps float32 observations finite), a random graph that can
+    be drawn, and room to place the agents ``min_sep`` apart."""
+    if rz is None:
+        for name, x in (("q0", sc.q0), ("qd0", sc.qd0)):
+            big = float(np.max(np.abs(x))) if x.size else 0.0
+            if big > bound:
+                raise ValueError(
+                    f"{name} of scenario {sc.name!r} reaches |{name}| = {big:.4g} > "
+                    f"state_bound={bound:.4g}: every episode would end at step 1; raise "
+                    f"state_bound (at most 1e30, observations are float32) or move the start"
+                )
+        return
+    if rz.set_shift + rz.q0_range > bound:
+        raise ValueError(
+            f"randomize.q0_range + randomize.set_shift = {rz.q0_range:.4g} + {rz.set_shift:.4g} "
+            f"must be <= state_bound={bound:.4g} (a start beyond it ends the episode at step 1; "
+            "observations are float32): lower them or raise state_bound (at most 1e30)"
+        )
+    if rz.qd0_range > bound:
+        raise ValueError(
+            f"randomize.qd0_range={rz.qd0_range:.4g} must be <= state_bound={bound:.4g} (a start "
+            "beyond it ends the episode at step 1): lower it or raise state_bound (at most 1e30)"
+        )
+    if rz.graph is not None:
+        _check_random_graph(rz, sc.n)
+    if min_sep is not None and sc.n > 1:
+        _check_packing(rz, sc.n, sc.m, min_sep)
+
+
+def _check_random_graph(rz: Randomization, n: int) -> None:
+    """Draw one graph of ``rz.graph`` with a throwaway generator: what reset will do."""
+    try:
+        _random_graph(rz.graph, n, rz.graph_param, np.random.default_rng(0))
+    except ValueError as exc:
+        hint = ""
+        if rz.graph == "random_geometric":
+            thr = float(np.sqrt(np.log(max(n, 2)) / (np.pi * n)))
+            hint = (
+                f" (agents are uniform in the unit square: the connectivity threshold is about "
+                f"sqrt(ln n / (pi n)) = {thr:.3g}; a radius >= sqrt(2) always connects)"
+            )
+        elif rz.graph == "erdos_renyi":
+            hint = f" (connectivity needs p above about ln(n)/n = {np.log(max(n, 2)) / n:.3g})"
+        if not hint:
+            raise ValueError(
+                f"randomize.graph={rz.graph!r} cannot be built for n={n} agents ({exc}): "
+                "choose another randomize.graph"
+            ) from None
+        raise ValueError(
+            f"randomize.graph_param={rz.graph_param!r} cannot give a connected {rz.graph} graph "
+            f"of n={n} agents{hint}: raise randomize.graph_param ({exc})"
+        ) from None
+
+
+def _check_packing(rz: Randomization, n: int, m: int, min_sep: float) -> None:
+    """Room for ``n`` agents pairwise ``> min_sep`` apart in ``[-q0_range, q0_range]^m``: the
+    volume bound first (balls of radius ``min_sep/2`` around the agents are disjoint and lie in
+    the cube grown by ``min_sep/2``), then one trial of reset's sampler (1000 draws)."""
+    from math import gamma, pi
+
+    vol_ball = pi ** (m / 2) / gamma(m / 2 + 1) * (min_sep / 2) ** m
+    need = ((n * vol_ball) ** (1.0 / m) - min_sep) / 2  # smallest q0_range by volume
+    if rz.q0_range < need:
+        raise ValueError(
+            f"randomize.q0_range={rz.q0_range:.4g} is too small to place n={n} agents "
+            f"{min_sep:.4g} apart in [-q0_range, q0_range]^{m} (volume bound: q0_range >= "
+            f"{need:.4g}): raise randomize.q0_range or lower randomize.min_separation"
+        )
+    rng = np.random.default_rng(0)
+    for _ in range(1000):
+        q = rng.uniform(-rz.q0_range, rz.q0_range, (n, m))
+        if mt.min_pair_distance(q) > min_sep:
+            return
+    raise ValueError(
+        f"randomize.q0_range={rz.q0_range:.4g}: drawing n={n} agents uniformly in "
+        f"[-q0_range, q0_range]^{m} gives no placement {min_sep:.4g} apart in 1000 draws "
+        "(reset would fail): raise randomize.q0_range or lower randomize.min_separation"
+    )
 
 
 def _from_mapping(name: str, cls: type, d: Any) -> Any:
@@ -428,14 +546,7 @@ class BatchCore:
     def _sample(self, idx: np.ndarray) -> None:
         rz = self.rand
         n, m = self.n, self.m
-        min_sep = rz.min_separation
-        if (
-            min_sep is None
-            and self.r is not None
-            and self.law is not None
-            and self.law.avoids_collisions
-        ):
-            min_sep = 2.0 * self.r
+        min_sep = _min_separation(rz, self.law, self.r)
         for e in idx:  # reset only: per-env generators keep seeding exact
             rng = self.rngs[e]
             shift = (
