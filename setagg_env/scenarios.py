@@ -16,6 +16,7 @@ from . import graphs as gr
 from . import sets as st
 from ._validate import as_array, positive
 from .dynamics import Lagrangian, TwoLinkArm, dynamics_from_dict
+from .options import load_yaml_file
 
 
 def _closest_pair(q: np.ndarray) -> tuple[int, int, float]:
@@ -36,9 +37,21 @@ def _closest_pair(q: np.ndarray) -> tuple[int, int, float]:
     return i, int(idx[i, 1]), float(dist[i, 1])
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only copy: a validated start cannot be edited in place (``sc.q0[0, 0] = nan``
+    raises); build a new one with ``sc.with_(q0=...)``."""
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.setflags(write=False)
+    return a
+
+
 @dataclass
 class Scenario:
-    """Everything one experiment needs: agents' model, local sets, graph, initial state, law."""
+    """Everything one experiment needs: agents' model, local sets, graph, initial state, law.
+
+    ``q0`` and ``qd0`` are stored as read-only float64 copies (validated once, they stay valid);
+    change them with :meth:`with_`.
+    """
 
     dynamics: Lagrangian
     sets: Any  # list of sets or st.AgentSets
@@ -82,8 +95,10 @@ class Scenario:
                 ) from exc
         n = self.graph.n
         m = self.dynamics.dim
-        self.q0 = as_array("q0", self.q0, shape=(n, m))
-        self.qd0 = np.zeros((n, m)) if self.qd0 is None else as_array("qd0", self.qd0, shape=(n, m))
+        self.q0 = _read_only(as_array("q0", self.q0, shape=(n, m)))
+        self.qd0 = _read_only(
+            np.zeros((n, m)) if self.qd0 is None else as_array("qd0", self.qd0, shape=(n, m))
+        )
         if self.sets.n != n:
             raise ValueError(
                 f"sets has {self.sets.n} sets but the graph has n={n} agents: give one set per agent"
@@ -244,15 +259,15 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"scenario file {str(path)!r} does not exist")
-    text = path.read_text()
     if path.suffix in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text)
+        data = load_yaml_file(path)  # a syntax error names the file and the line
     elif path.suffix == ".toml":
         import tomllib
 
-        data = tomllib.loads(text)
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
     else:
         raise ValueError(f"scenario file must end in .yaml, .yml or .toml, got {path.suffix!r}")
     if not isinstance(data, dict):

@@ -8,6 +8,11 @@ Each set type has a *kernel* that projects ``(..., k, dim)`` points onto ``k`` s
 once, from stacked parameters. A single set uses its kernel with ``k = 1``; :class:`AgentSets`
 groups the agents' sets by type and runs one kernel per type, so nothing loops over agents or
 points (only over set types, iterations and constraints).
+
+NaN rule (docs/spec.md §7): the methods of a set (``project``, ``offset``, ``distance``,
+``contains``, X_0's included) are public entry points and refuse NaN/inf points with a
+``ValueError`` naming ``x``; :class:`AgentSets` and the kernels are the batched inner loop of
+every integrator and pass NaN through (NaN in, NaN out), checking only shapes.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from setagg_env._validate import as_array, positive, positive_int
+from setagg_env._validate import as_array, finite_points, positive, positive_int
 
 
 def linprog(*args: Any, **kwargs: Any) -> Any:
@@ -35,15 +40,6 @@ def ConvexHull(points: Any) -> Any:  # noqa: N802 - scipy's name
     from scipy.spatial import ConvexHull as _hull
 
     return _hull(points)
-
-
-def _shapely() -> Any:
-    """``shapely.geometry`` if installed (optional, for Intersection.outline), on first use."""
-    try:
-        import shapely.geometry as geometry
-    except ImportError:  # pragma: no cover - exercised through the fallback test
-        return None
-    return geometry
 
 
 __all__ = [
@@ -491,10 +487,8 @@ class Set:
         return k
 
     def _points(self, x: ArrayLike) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim == 0 or x.shape[-1] != self.dim:
-            raise ValueError(f"x must have shape (..., {self.dim}), got {x.shape}")
-        return x
+        # the public boundary: shape and finiteness checked (NaN refused, docs/spec.md §7)
+        return finite_points("x", x, self.dim)
 
     def project(self, x: ArrayLike) -> np.ndarray:
         """A nearest point of the set, ``(..., dim) -> (..., dim)``."""
@@ -1390,7 +1384,7 @@ class Intersection(ConvexSet):
         return Intersection([s.translate(shift) for s in self.sets])
 
     def outline(self, num: int = 128) -> np.ndarray:
-        """Closed polyline of the intersection of the sets' outlines (shapely if installed)."""
+        """Closed polyline of the intersection of the sets' outlines (Sutherland-Hodgman)."""
         self._need_2d()
         if self.is_empty():
             return np.zeros((0, 2))
@@ -1422,8 +1416,9 @@ def _ccw(P: np.ndarray) -> np.ndarray:
     return P[::-1] if len(P) >= 3 and _signed_area(P) < 0 else P
 
 
-def _intersect_outlines_fallback(rings: Sequence[np.ndarray]) -> np.ndarray:
-    """Sutherland-Hodgman: exact intersection of convex polygonal rings (closed)."""
+def _intersect_outlines(rings: Sequence[np.ndarray]) -> np.ndarray:
+    """Sutherland-Hodgman: exact intersection of convex polygonal rings (closed). X_0's parts
+    are convex, so this is the whole story (no optional geometry library)."""
     P = _ccw(np.asarray(rings[0])[:-1])
     for ring in rings[1:]:
         Q = _ccw(np.asarray(ring)[:-1])
@@ -1435,18 +1430,6 @@ def _intersect_outlines_fallback(rings: Sequence[np.ndarray]) -> np.ndarray:
     return _close(P) if len(P) else np.zeros((0, 2))
 
 
-def _intersect_outlines(rings: Sequence[np.ndarray]) -> np.ndarray:
-    geometry = _shapely()
-    if geometry is None:
-        return _intersect_outlines_fallback(rings)
-    g = geometry.Polygon(rings[0])
-    for r in rings[1:]:
-        g = g.intersection(geometry.Polygon(r))
-    if g.is_empty or g.geom_type != "Polygon":
-        return _intersect_outlines_fallback(rings)
-    return np.asarray(g.exterior.coords, dtype=np.float64)
-
-
 # --------------------------------------------------------------------------------------------
 # per-agent sets
 # --------------------------------------------------------------------------------------------
@@ -1456,7 +1439,8 @@ class AgentSets:
     """One set per agent (types may differ, common ``dim``), projected in one batched call.
 
     Agents are grouped by set type at construction and each group's parameters are stacked,
-    so ``offset(q)`` loops over set types, never over agents or envs.
+    so ``offset(q)`` loops over set types, never over agents or envs. A batched kernel: shapes
+    are checked, NaN entries pass through to NaN rows (docs/spec.md §7).
     """
 
     def __init__(self, sets: Iterable[Set] | Mapping[str, Any]):
@@ -1499,6 +1483,8 @@ class AgentSets:
         return all(s.is_convex for s in self.sets)
 
     def _q(self, q: ArrayLike, shift: ArrayLike | None) -> np.ndarray:
+        # a batched kernel inside every integrator stage: shape checked, NaN in -> NaN out
+        # (the integrators detect divergence themselves; docs/spec.md §7)
         q = np.asarray(q, dtype=np.float64)
         if q.ndim < 2 or q.shape[-2:] != (self.n, self.dim):
             raise ValueError(f"q must have shape (..., {self.n}, {self.dim}), got {q.shape}")
@@ -1596,6 +1582,24 @@ _FROM_DICT: dict[str, Any] = {
 }
 
 
+_BALL_KEYS = ("center", "radius")
+_KEYS: dict[str, tuple[str, ...]] = {  # the keys each type reads (besides "type")
+    "ball": _BALL_KEYS,
+    "circle": _BALL_KEYS,
+    "disk": _BALL_KEYS,
+    "box": ("lo", "hi"),
+    "halfspace": ("a", "b"),
+    "polytope": ("A", "b", "tol", "max_iter"),
+    "polygon": ("vertices",),
+    "ellipsoid": ("center", "semi_axes", "rotation", "axes_matrix"),
+    "ellipse": ("center", "semi_axes", "angle"),
+    "annulus": ("center", "r_in", "r_out"),
+    "nonconvex_polygon": ("vertices",),
+    "hull": ("points", "set"),
+    "intersection": ("sets",),
+}
+
+
 def set_from_dict(d: Mapping[str, Any]) -> Set:
     """Build a set from ``to_dict()`` output, e.g. ``{"type": "ball", "center": [0, 0], "radius": 3}``.
 
@@ -1609,6 +1613,12 @@ def set_from_dict(d: Mapping[str, Any]) -> Set:
     kind = str(d["type"]).lower()
     if kind not in _FROM_DICT:
         raise ValueError(f"d['type'] must be one of {sorted(_FROM_DICT)}, got {d['type']!r}")
+    unknown = sorted(str(k) for k in d if k != "type" and k not in _KEYS[kind])
+    if unknown:
+        raise ValueError(
+            f"unknown key(s) {unknown} in a {kind!r} set dict; valid keys are "
+            f"{['type', *_KEYS[kind]]}"
+        )
     try:
         return _FROM_DICT[kind](d)
     except KeyError as exc:

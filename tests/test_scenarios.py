@@ -180,8 +180,10 @@ def test_registry_has_the_seven_paper_scenarios(monkeypatch):
     with pytest.raises(ValueError, match="scenario must be one of"):
         sa.make_scenario("no-such-scenario")
     a, b = sa.make_scenario("fixed"), sa.make_scenario("fixed")
-    a.q0[0] = 99.0
-    assert b.q0[0, 0] == -8.0  # every call builds a fresh scenario
+    assert a is not b and a.q0 is not b.q0  # every call builds a fresh scenario
+    with pytest.raises(ValueError, match="read-only"):  # a validated start stays valid
+        a.q0[0] = 99.0
+    assert b.q0[0, 0] == -8.0
     monkeypatch.setattr(scn, "_REGISTRY", dict(scn._REGISTRY))
     with pytest.raises(ValueError, match="already registered"):
         sa.register_scenario("fixed", lambda: None)
