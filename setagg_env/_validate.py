@@ -102,8 +102,8 @@ def finite_points(name: str, value: Any, dim: int) -> np.ndarray:
     if not np.isfinite(x).all():
         bad = np.argwhere(~np.isfinite(x.reshape(-1, dim)).all(-1))[:4, 0].tolist()
         raise ValueError(
-            f"{name} must be finite; non-finite point(s) at flat index {bad} (the set methods "
-            "refuse NaN/inf; the batched kernels AgentSets/_fast pass NaN through: docs/spec.md §7)"
+            f"{name} must be finite; non-finite point(s) at flat index {bad} (set methods refuse "
+            "NaN/inf; the batched kernels AgentSets/_fast pass NaN through: docs/spec.md §7)"
         )
     return x
 

@@ -1,4 +1,5 @@
-"""Communication graphs (SPEC §3): fixed, switching and time-varying weighted undirected graphs.
+"""Communication graphs (docs/spec.md §3): fixed, switching and time-varying weighted
+undirected graphs.
 
 Agent indices are 0-based everywhere. Every graph object is a :class:`GraphProcess`:
 
@@ -268,7 +269,7 @@ class Graph(GraphProcess):
 
     @cached_property
     def lambda2(self) -> float | np.ndarray:
-        """Algebraic connectivity: the second-smallest Laplacian eigenvalue (SPEC's λ₂).
+        """Algebraic connectivity: the second-smallest Laplacian eigenvalue (spec §4 λ₂).
 
         Positive iff connected, and then the smallest nonzero eigenvalue. 0 for ``n = 1``.
         """
@@ -938,7 +939,7 @@ def check_connectivity(
       starts in ``[0, horizon)``. Defaults for a cyclic one: ``T = K period`` (one full cycle)
       and ``horizon = K period`` (windows repeat with that period). An explicit schedule needs
       ``T``; ``horizon`` defaults to ``times[-1] + T``.
-    - ``"Theorem 1"`` and ``"Theorem 3"`` (SPEC §4) assume a fixed graph: a non-fixed graph
+    - ``"Theorem 1"`` and ``"Theorem 3"`` (docs/spec.md §4) assume a fixed graph: a non-fixed graph
       warns as well.
     """
     if not isinstance(graph, GraphProcess):

@@ -1,5 +1,6 @@
-"""Scenarios: the paper's seven experiments (SPEC §5, exact values), a registry, and
-scenario files (YAML or TOML). Agent numbers in SPEC are 1-based; here they are 0-based."""
+"""Scenarios: the paper's seven experiments (docs/spec.md §5, exact values), a registry, and
+scenario files (YAML or TOML). Agent numbers in docs/spec.md are 1-based; here they are
+0-based."""
 
 from __future__ import annotations
 

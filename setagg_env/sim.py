@@ -129,7 +129,7 @@ class Core:
         """Advance by ``h`` with continuous feedback, splitting at switches.
 
         With ``barrier=(R, r)`` (control3), step-size control whenever a pair is within ``R``
-        (SPEC §7), per env (:meth:`_advance_batch`): a substep is accepted only if step
+        (spec §7), per env (:meth:`_advance_batch`): a substep is accepted only if step
         doubling agrees to ``tol``, no pair gap ``‖q_i − q_j‖ − r`` shrinks by more than half
         and no pair can have passed through another (:meth:`_try`), so the barrier cannot be
         jumped. Returns ``(q, qd, n_substeps)``, the largest number of substeps any env took."""
@@ -163,7 +163,7 @@ class Core:
         hi: np.ndarray,
         barrier: tuple[float, float],
     ):
-        """One try of a substep ``hh`` for a group of envs (SPEC §7). Envs with a pair within
+        """One try of a substep ``hh`` for a group of envs (spec §7). Envs with a pair within
         ``R`` take step doubling (the two half steps are the result) and get the error
         ``max|q₁ − q₂| + h·max|q̇₁ − q̇₂|``; the others one RK4 step and error 0.
 
@@ -259,7 +259,7 @@ class Core:
         levels: int,
     ):
         """Advance ``q``, ``qd (E, n, m)`` over ``[a, a + L]`` with step-size control, each env
-        with its own substep ``L / 2**level`` (SPEC §7; envs are independent: an env's path
+        with its own substep ``L / 2**level`` (spec §7; envs are independent: an env's path
         is the one it takes alone). A try (:meth:`_try`) is accepted if its error is at most
         ``tol`` and the gap test passes (or at ``levels`` halvings); then the level moves by
         the predicted factor ``0.9 (tol/err)^{1/5}`` (:func:`_level_delta`: grow ≤ 4×, on the
@@ -377,6 +377,22 @@ class Rollout:
         return self.q[-1]
 
 
+def _multiple(name: str, value: float, step_name: str, step: float) -> int:
+    """``value / step`` as a whole number ``>= 1`` (within a relative 1e-9, so ``3.0 / 0.1``
+    passes); otherwise a ``ValueError`` naming both: ``simulate`` never silently stops short of
+    ``t_final`` (``t_final=1.0, dt=0.4``) or runs no step at all (``t_final=0.1, dt=1.0``)."""
+    ratio = value / step
+    k = int(round(ratio))
+    if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
+        lo = max(1, int(np.floor(ratio + 1e-9))) * step
+        raise ValueError(
+            f"{name}={value:g} must be a whole multiple (>= 1) of {step_name}={step:g}: it is "
+            f"{ratio:.6g} steps; use {name}={lo:g} or {lo + step:g}, or a {step_name} that "
+            f"divides {name}"
+        )
+    return k
+
+
 def simulate(
     scenario: Any,
     law: ctl.Law | None = None,
@@ -396,6 +412,8 @@ def simulate(
     ``control_dt`` and held (``control_dt`` must be a multiple of ``dt``). Collision-avoiding
     laws get step-size control in continuous mode. ``method="solve_ivp"``: scipy DOP853 at
     ``rtol``/``atol`` (reference). Records every ``record_dt`` (default ``max(dt, control_dt)``);
+    ``t_final`` and ``record_dt`` must be whole multiples of the step (``control_dt`` if given,
+    else ``dt``), within a relative 1e-9: anything else is a ``ValueError`` naming both;
     row k of ``tau`` is the law at the recorded state ``x(t_k)``: with ``control_dt``, the torque
     held on ``[t_k, t_k + control_dt)``.
     """
@@ -420,9 +438,10 @@ def simulate(
             raise ValueError(f"control_dt={control_dt} must be a positive multiple of dt={dt}")
     scenario.validate_for(law)
     period = control_dt if hold else dt
+    pname = "control_dt" if hold else "dt"
     record_dt = period if record_dt is None else positive("record_dt", record_dt)
-    rec_every = max(1, int(round(record_dt / period)))
-    n_steps = int(round(t_final / period))
+    rec_every = _multiple("record_dt", record_dt, pname, period)
+    n_steps = _multiple("t_final", t_final, pname, period)
     core = scenario.core()
     q = scenario.q0[None].astype(np.float64).copy()
     qd = scenario.qd0[None].astype(np.float64).copy()
@@ -503,7 +522,8 @@ def simulate(
             if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
                 raise FloatingPointError(
                     f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
-                    f"(={control_dt}); SPEC §7: sample-and-hold of control1 on the arm needs k·dt·37 < 2"
+                    f"(={control_dt}); docs/spec.md §7: sample-and-hold of control1 on the arm "
+                    "needs k·dt·37 < 2"
                 )
             if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
                 tau = sample(t, q, qd)

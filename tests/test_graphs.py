@@ -1,4 +1,4 @@
-"""Tests for setagg_env.graphs (SPEC §3, §5 graphs)."""
+"""Tests for setagg_env.graphs (docs/spec.md §3, §5 graphs)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Scenarios: construction and validation errors, theorem warnings, YAML/TOML files, the registry,
-and every SPEC §5 expectation of the paper's seven experiments asserted with numbers.
+and every docs/spec.md §5 expectation of the paper's seven experiments asserted with numbers.
 
 Long rollouts are module-scoped fixtures; the collision ones run 50 s (20 s for
 collision-switching) instead of the paper's 100 s to fit the CI budget: by 50 s the pair minimum
@@ -281,7 +281,7 @@ def test_to_dict_round_trip_simulates_identically(name, tmp_path):
         assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
 
 
-# ----------------------------------------------------------------------------- SPEC §5 expectations
+# ------------------------------------------------------------------ docs/spec.md §5 expectations
 
 
 @pytest.fixture(scope="module")
@@ -320,8 +320,8 @@ def test_switching_aggregates_slowly(rollouts):
     d0 = mt.dist_to_x0(roll.q, x0).max(-1)
     d100, d200 = d0[_at(roll, 100.0)], d0[_at(roll, 200.0)]
     assert roll.t[-1] == pytest.approx(200.0)
-    assert 0.1 < d100 < 0.5  # SPEC: about 0.25 (observed 0.246)
-    assert d200 < 0.1 and d200 < 0.5 * d100  # SPEC: about 0.05 (observed 0.055)
+    assert 0.1 < d100 < 0.5  # spec §5: about 0.25 (observed 0.246)
+    assert d200 < 0.1 and d200 < 0.5 * d100  # spec §5: about 0.05 (observed 0.055)
     assert mt.max_pair_distance(roll.q[-1]) < 0.1  # observed 0.049
     assert mt.max_pair_distance(roll.q[_at(roll, 100.0)]) > mt.max_pair_distance(roll.q[-1])
     assert mt.speeds(roll.qd[-1]).max() < 0.01  # observed 1.2e-3

@@ -22,7 +22,7 @@ from setagg_env import sim
 
 # ----------------------------------------------------------------------------- fixtures
 
-# The snippet, verbatim apart from the "..." it elides (SPEC §5 fixed / switching).
+# The snippet, verbatim apart from the "..." it elides (docs/spec.md §5 fixed / switching).
 DISKS = [
     (1.5, 1.5),
     (-1.5, -1.5),
@@ -194,7 +194,7 @@ def test_sample_and_hold_moves_meeting_point_within_x0(cont100, hold100):
     p_cont = cont100.q[-1].mean(0)
     p_hold = hold100.q[-1].mean(0)
     shift = np.linalg.norm(p_hold - p_cont)
-    assert 0.1 < shift < 1.0  # SPEC §5: about 0.3 at 100 Hz (observed ≈ 0.36)
+    assert 0.1 < shift < 1.0  # docs/spec.md §5: about 0.3 at 100 Hz (observed ≈ 0.36)
     assert x0.contains(p_cont, tol=1e-5) and x0.contains(p_hold, tol=1e-5)
 
 
