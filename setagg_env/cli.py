@@ -19,6 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from .formatting import fmt, json_clean
+from .options import parse_options
+
 # speeds/distances used by the expectation checks (see ``check_expectations``)
 AGG_TOL = 0.1  # aggregation: max dist to X_0 and pair spread (no avoidance) below this
 STILL_SPEED = 0.05  # "q̇ → 0": final max speed below this
@@ -32,33 +35,22 @@ class CliError(Exception):
 # ------------------------------------------------------------------------------ helpers
 
 
-def _json_clean(x: Any) -> Any:
-    """Plain JSON types; NaN/inf become ``null``."""
-    if isinstance(x, dict):
-        return {str(k): _json_clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_clean(x.tolist())
-    if isinstance(x, np.bool_ | bool):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, float | np.floating):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    return x
+def _wrap(msg: str, indent: str = "    ", width: int = 100) -> str:
+    """A warning on whole lines (wrapped at word boundaries, never cut mid-word)."""
+    import textwrap
+
+    return textwrap.fill(
+        " ".join(str(msg).split()), width=width, initial_indent=indent, subsequent_indent=indent
+    )
 
 
-def _fmt(v: Any, spec: str = ".3g") -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    return format(v, spec)
-
-
-def _short(msg: str, limit: int = 200) -> str:
-    msg = " ".join(str(msg).split())
-    return msg if len(msg) <= limit else msg[: limit - 1] + "…"
+def _cmp(value: float | None, limit: float, below_ok: bool = True) -> str:
+    """``"0.47 > 0.05"`` / ``"0.01 <= 0.05"``: the measured value against its limit, with the
+    operator that holds (so a line never shows a comparison that is false)."""
+    if value is None or not math.isfinite(value):
+        return f"- (limit {fmt(limit, 'g')})"
+    op = "<=" if value <= limit else ">"
+    return f"{fmt(value)} {op} {fmt(limit, 'g')}"
 
 
 def _resolve_names(names: Sequence[str], all_: bool) -> list[str]:
@@ -119,30 +111,49 @@ def check_expectations(sc: Any, roll: Any, m: dict[str, Any]) -> list[dict[str, 
                 b_star = _theorem3_bound(sc, m)
                 near = d0 is not None and (b_star is None or d0 <= b_star)
                 got = near and speed <= STILL_SPEED
-                bound = f" (<= B* = {_fmt(b_star)})" if b_star is not None else ""
+                bound = (
+                    f" {fmt(d0)} {'<=' if near else '>'} B* = {fmt(b_star)}"
+                    if b_star is not None
+                    else f" {fmt(d0)}"
+                )
                 value = (
-                    f"settled: final speed {_fmt(speed, '.2g')} (<= {STILL_SPEED}), "
-                    f"dist X0 {_fmt(d0)}{bound}"
+                    f"{'settled' if got else 'not settled'}: final speed "
+                    f"{_cmp(speed, STILL_SPEED)}, dist X0{bound}"
                 )
             else:
                 dist = d0 if d0 is not None else m["max_dist_to_own_set"]
                 got = dist <= AGG_TOL and spread <= AGG_TOL
                 which = "X0" if d0 is not None else "own set"
-                value = f"dist {which} {_fmt(dist)}, spread {_fmt(spread)} (<= {AGG_TOL})"
+                value = (
+                    f"{'met' if got else 'apart'}: dist {which} {_cmp(dist, AGG_TOL)}, "
+                    f"spread {_cmp(spread, AGG_TOL)}"
+                )
         elif key == "no_collision":
             r = getattr(roll.law, "r", None)
             got = r is not None and m["min_pair_dist"] > r
-            value = f"min pair {_fmt(m['min_pair_dist'])} (> r = {_fmt(r, 'g')})"
+            value = f"min pair {fmt(m['min_pair_dist'])} {'>' if got else '<='} r = {fmt(r, 'g')}"
         elif key == "keeps_moving":
             late = roll.t >= roll.t[-1] - 0.1 * (roll.t[-1] - roll.t[0])
             v = float(speeds(roll.qd[late]).max())
             got = v > MOVING_SPEED
-            value = f"late max speed {_fmt(v)} (> {MOVING_SPEED})"
+            value = f"late max speed {_cmp(v, MOVING_SPEED)}"
         else:
             out.append({"check": key, "expected": want, "ok": None, "value": "unknown check"})
             continue
         out.append({"check": key, "expected": want, "ok": bool(got) == bool(want), "value": value})
     return out
+
+
+_LABELS = {  # (expected True, expected False): what the paper says should happen
+    "aggregates": ("aggregates", "does not aggregate"),
+    "no_collision": ("no collision", "collides"),
+    "keeps_moving": ("keeps moving", "comes to rest"),
+}
+
+
+def _label(check: str, expected: Any) -> str:
+    yes, no = _LABELS.get(check, (check, f"not {check}"))
+    return yes if expected else no
 
 
 # ------------------------------------------------------------------------------ reproduce
@@ -182,7 +193,7 @@ def _reproduce_one(
             pngs = [p.name for p in all_figures(roll, d)]
     wall = time.perf_counter() - t0
     doc = {**m, "wall_time_s": wall, "simulate_s": sim_s, "checks": checks, "warnings": msgs}
-    (d / "metrics.json").write_text(json.dumps(_json_clean(doc), indent=2, allow_nan=False))
+    (d / "metrics.json").write_text(json.dumps(json_clean(doc), indent=2, allow_nan=False))
     return {
         "name": sc.name,
         "dir": str(d),
@@ -200,14 +211,14 @@ def _print_summary(rows: list[dict[str, Any]], total: float) -> None:
     for r in rows:
         m = r["metrics"]
         d0 = m.get("max_dist_to_X0")
-        d0s = _fmt(d0) if d0 is not None else _fmt(m.get("max_dist_to_hull_X0")) + " (hull)"
+        d0s = fmt(d0) if d0 is not None else fmt(m.get("max_dist_to_hull_X0")) + " (hull)"
         table.append(
             [
                 r["name"],
                 d0s,
-                _fmt(m["max_pair_dist"]),
-                _fmt(m["min_pair_dist"]),
-                _fmt(m["max_speed_final"], ".2g"),
+                fmt(m["max_pair_dist"]),
+                fmt(m["min_pair_dist"]),
+                fmt(m["max_speed_final"], ".2g"),
                 f"{r['wall']:.1f}",
             ]
         )
@@ -225,12 +236,12 @@ def _print_summary(rows: list[dict[str, Any]], total: float) -> None:
             )
         )
     print(f"total wall time {total:.1f} s")
-    print("\nexpectations (scenario.expect):")
+    print("\nexpectations (docs/spec.md §5; PASS = the run shows what the paper expects):")
     for r in rows:
         for c in r["checks"]:
             status = "????" if c["ok"] is None else "PASS" if c["ok"] else "FAIL"
-            want = "" if c["expected"] else "not "
-            print(f"  {status}  {r['name']:<20} {want + c['check']:<17} {c['value']}")
+            want = _label(c["check"], c["expected"])
+            print(f"  {status}  {r['name']:<20} {want:<19} {c['value']}")
     seen: dict[str, list[str]] = {}
     for r in rows:
         for w in r["warnings"]:
@@ -238,7 +249,8 @@ def _print_summary(rows: list[dict[str, Any]], total: float) -> None:
     if seen:
         print("\ntheory-check warnings (expected for some paper scenarios):")
         for w, names in seen.items():
-            print(f"  [{', '.join(names)}] {_short(w)}")
+            print(f"  [{', '.join(names)}]")
+            print(_wrap(w))
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -289,7 +301,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         for r in rows
     ]
     (out / "summary.json").write_text(
-        json.dumps(_json_clean({"total_wall_s": total, "scenarios": summary}), indent=2)
+        json.dumps(json_clean({"total_wall_s": total, "scenarios": summary}), indent=2)
     )
     _print_summary(rows, total)
     print(f"\nwrote {out}/<scenario>/metrics.json and figures, {out}/summary.json")
@@ -319,23 +331,6 @@ def cmd_list(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------ rollout
 
 
-def _parse_option(text: str) -> tuple[str, Any]:
-    """``key=value`` with the value read as YAML (numbers, booleans, lists, dicts)."""
-    import yaml
-
-    if "=" not in text:
-        raise CliError(f"--option must look like key=value, got {text!r}")
-    key, raw = text.split("=", 1)
-    key = key.strip()
-    if not key:
-        raise CliError(f"--option must look like key=value, got {text!r}")
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError:
-        value = raw
-    return key, value
-
-
 def cmd_rollout(args: argparse.Namespace) -> int:
     """``setagg rollout NAME --policy P [--video out.gif]``: run one episode in the env."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -346,7 +341,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     from .env import parallel_env
 
     _resolve_names([args.name], False)
-    options = dict(_parse_option(o) for o in args.option)
+    try:
+        options = parse_options(args.option)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     if args.video and Path(args.video).suffix.lower() not in (".gif", ".mp4"):
         raise CliError(f"--video must end in .gif or .mp4, got {args.video!r}")
     env = parallel_env(args.name, render_mode="rgb_array" if args.video else None, **options)

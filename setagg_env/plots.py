@@ -72,6 +72,32 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
+def _fit(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` wrapped at word boundaries to fit a figure ``width_in`` inches wide (a title
+    that is never clipped at the figure's edges); existing line breaks are kept."""
+    import textwrap
+
+    per_line = max(20, int(width_in * 72 / (0.56 * fontsize)))  # average glyph ≈ 0.56 em
+    return "\n".join(
+        textwrap.fill(line, per_line, break_long_words=False) for line in text.split("\n")
+    )
+
+
+def _trail_start(qs: np.ndarray, j: int, span: float, limit: float = 1.5, keep: float = 0.3) -> int:
+    """First sample of the trail drawn up to sample ``j``: the whole path, unless the mean
+    per-agent path length exceeds ``limit`` times the plot's diagonal ``span`` (a run that keeps
+    oscillating: a full trail is an unreadable tangle); then only the latest ``keep · span`` of
+    path. The paper's converging runs stay below 1.1 and keep their whole paths."""
+    if j == 0:
+        return 0
+    step = np.linalg.norm(np.diff(qs[: j + 1], axis=0), axis=-1).mean(-1)  # (j,)
+    from_end = np.cumsum(step[::-1])  # path length of the last k steps
+    if from_end[-1] <= limit * span:
+        return 0
+    k = int(np.searchsorted(from_end, keep * span, side="right"))
+    return max(0, j - k)
+
+
 def _idx(T: int, max_points: int = MAX_POINTS) -> np.ndarray:
     """At most ``max_points`` sample indices, evenly spread, first and last included."""
     if T <= max_points:
@@ -214,16 +240,21 @@ def snapshots(
     w = 4.6 if aspect <= 1.2 else 4.6 * 1.2 / aspect  # panel width [in]
     fig = _figure(figsize=(2 * w + 1.0, 2 * w * aspect + 1.1), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True, sharey=True).ravel()
+    span = float(np.hypot(*(hi - lo)))
+    trimmed = False
     for k, (ax, frac) in enumerate(zip(axes, fractions)):
         j = int(round(frac * (len(idx) - 1)))
         _draw_sets(ax, roll, colors)
+        s0 = _trail_start(qs, j, span)
         if j > 0:
-            paths = [qs[: j + 1, i] for i in range(n)]
+            paths = [qs[s0 : j + 1, i] for i in range(n)]
             ax.add_collection(LineCollection(paths, colors=colors, linewidths=1.0, alpha=0.85))
         ax.scatter(
             qs[j, :, 0], qs[j, :, 1], s=36, c=colors, edgecolors="k", linewidths=0.6, zorder=3
         )
-        ax.set_title(f"t = {t[idx[j]]:.3g} s", fontsize=10)
+        since = f" (paths since t = {t[idx[s0]]:.3g} s)" if s0 > 0 else ""
+        trimmed |= s0 > 0
+        ax.set_title(f"t = {t[idx[j]]:.3g} s{since}", fontsize=10)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")
@@ -234,9 +265,10 @@ def snapshots(
             ax.set_ylabel(r"$q_y$")
     h, lab = axes[0].get_legend_handles_labels()
     fig.legend(h, lab, loc="outside lower center", ncol=len(h), fontsize=9, frameon=False)
-    fig.suptitle(
-        f"{_label(roll)}: positions and local sets (dashed){_cite(roll, 'snapshots')}", fontsize=11
-    )
+    title = f"{_label(roll)}: positions and local sets (dashed){_cite(roll, 'snapshots')}"
+    if trimmed:
+        title += "\n(long oscillating paths are shown from the time given above each panel)"
+    fig.suptitle(_fit(title, fig.get_figwidth(), 11), fontsize=11)
     return _save(fig, path)
 
 
@@ -265,6 +297,8 @@ def zoom_final(roll: Any, path: str | Path, tail: float = 0.3) -> Path:
     _draw_sets(ax, roll, colors)
     idx = _idx(len(roll.t))
     start = int(np.searchsorted(roll.t[idx], roll.t[-1] * (1 - tail)))
+    qz = roll.q[idx[start:]]
+    start += _trail_start(qz, len(qz) - 1, float(np.hypot(*(hi - lo))), limit=3.0, keep=0.6)
     paths = [roll.q[idx[start:], i] for i in range(n)]
     ax.add_collection(LineCollection(paths, colors=colors, linewidths=0.8, alpha=0.5))
     if r is not None:
@@ -294,12 +328,14 @@ def zoom_final(roll: Any, path: str | Path, tail: float = 0.3) -> Path:
     ax.grid(alpha=0.25)
     ax.set_xlabel(r"$q_x$")
     ax.set_ylabel(r"$q_y$")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
-    ax.set_title(
-        f"{_label(roll)}: final positions at t = {roll.t[-1]:.3g} s{_cite(roll, 'zoom_final')}\n"
-        f"max dist to {which} = {d0:.3g}, pair spread = {spread:.3g}",
-        fontsize=10,
+    h, lab = ax.get_legend_handles_labels()  # below the axes: never over an agent
+    fig.legend(h, lab, loc="outside lower center", ncol=len(h), fontsize=8, frameon=False)
+    title = (
+        f"{_label(roll)}{_cite(roll, 'zoom_final')}\nfinal positions at t = {roll.t[-1]:.3g} s "
+        f"(paths since t = {roll.t[idx[start]]:.3g} s): max dist to {which} = {d0:.3g}, "
+        f"pair spread = {spread:.3g}"
     )
+    ax.set_title(_fit(title, fig.get_figwidth(), 10), fontsize=10)
     return _save(fig, path)
 
 
@@ -328,10 +364,8 @@ def velocities(roll: Any, path: str | Path, max_points: int = MAX_POINTS) -> Pat
     axes[-1].set_xlim(t[0], t[-1])
     axes[-1].set_xlabel("t [s]")
     final = float(mt.speeds(roll.qd[-1]).max())
-    fig.suptitle(
-        f"{_label(roll)}: velocities{_cite(roll, 'velocities')} (final max speed {final:.2g})",
-        fontsize=11,
-    )
+    title = f"{_label(roll)}: velocities{_cite(roll, 'velocities')} (final max speed {final:.2g})"
+    fig.suptitle(_fit(title, fig.get_figwidth(), 11), fontsize=11)
     return _save(fig, path)
 
 
@@ -381,7 +415,8 @@ def pair_distances(roll: Any, path: str | Path, max_points: int = MAX_POINTS) ->
     ax.grid(alpha=0.25, which="both")
     h, lab = ax.get_legend_handles_labels()
     fig.legend(h, lab, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
-    ax.set_title(f"{_label(roll)}: relative positions{_cite(roll, 'pair_distances')}", fontsize=11)
+    title = f"{_label(roll)}: relative positions{_cite(roll, 'pair_distances')}"
+    ax.set_title(_fit(title, fig.get_figwidth(), 11), fontsize=11)
     return _save(fig, path)
 
 
@@ -415,11 +450,11 @@ def lyapunov(roll: Any, path: str | Path, max_points: int = MAX_POINTS) -> Path 
     ax.grid(alpha=0.25, which="both")
     ax.legend(loc="upper right", fontsize=8)
     thm = _THEOREM.get(roll.law.name, roll.law.name)
-    ax.set_title(
+    title = (
         f"{_label(roll)}: Lyapunov function of {thm}, V̇ = −kΣ‖q̇_i‖² ≤ 0\n"
-        f"V(0) = {V[0]:.3g}, V(T) = {V[-1]:.3g}, largest one-sample increase {inc:.2g}",
-        fontsize=10,
+        f"V(0) = {V[0]:.3g}, V(T) = {V[-1]:.3g}, largest one-sample increase {inc:.2g}"
     )
+    ax.set_title(_fit(title, fig.get_figwidth(), 10), fontsize=10)
     return _save(fig, path)
 
 
