@@ -56,12 +56,24 @@ def load_yaml_file(path: str | Path) -> Any:
 
 
 def parse_value(text: str, name: str = "option") -> Any:
-    """One option value, read as YAML; a plain word stays a string; broken YAML is refused."""
-    return load_yaml(text, source=f"{name}={text}")
+    """One option value, read as YAML; a plain word stays a string; broken YAML is refused
+    (``ValueError`` naming ``name``, the value and how to pass it as a plain string)."""
+    try:
+        return load_yaml(text, source=name)
+    except ValueError as exc:
+        detail = str(exc).removeprefix(f"{name}: ")
+        raise ValueError(
+            f"{name}: value {text!r} is {detail}; fix it, or quote it to pass a string "
+            f"(e.g. '\"{text}\"')"
+        ) from None
 
 
 def parse_options(items: list[str] | None, flag: str = "--option") -> dict[str, Any]:
-    """``["dt=0.02", "reward.x0=2"]`` -> ``{"dt": 0.02, "reward": {"x0": 2}}``."""
+    """``["dt=0.02", "reward.x0=2"]`` -> ``{"dt": 0.02, "reward": {"x0": 2}}``.
+
+    A repeated key takes its last value (``dt=0.1 dt=0.2`` -> 0.2); an empty value is YAML's
+    ``null`` (``None``: the option's default); a key given both as a value and as a mapping of
+    dotted fields is refused."""
     out: dict[str, Any] = {}
     for item in items or []:
         key, sep, raw = str(item).partition("=")
@@ -75,6 +87,11 @@ def parse_options(items: list[str] | None, flag: str = "--option") -> dict[str, 
             if not isinstance(nxt, dict):
                 raise ValueError(f"{flag} {key}: {p!r} was already set to a value, not a mapping")
             d = nxt
+        if isinstance(d.get(parts[-1]), dict):
+            raise ValueError(
+                f"{flag} {key}: already set as a mapping by a dotted key ({key}.…=…); "
+                f"give either {key}=<value> or its {key}.<field>=… entries, not both"
+            )
         d[parts[-1]] = parse_value(raw, name=f"{flag} {key}")
     return out
 

@@ -115,10 +115,8 @@ BAD = [
         lambda: se.parallel_env(scenario="collision-star", randomize={"min_separation": 0.1}),
     ),
     (
-        "could not place 16 agents",
-        lambda: se.parallel_env(scenario="collision-star", randomize={"q0_range": 1.0}).reset(
-            seed=0
-        ),
+        "randomize.q0_range=1: drawing n=16 agents",  # decided at construction (issue 12)
+        lambda: se.parallel_env(scenario="collision-star", randomize={"q0_range": 1.0}),
     ),
 ]
 
@@ -189,7 +187,8 @@ def collision_scenario(seed: int) -> Scenario:
         q0,
         qd0,
         ctl.CollisionAvoiding(k=k, R=R, r=r),
-        t_final=float(rng.uniform(0.8, 1.2)),
+        # a whole number of steps (simulate refuses a t_final that is not; same runs as before)
+        t_final=0.02 * round(float(rng.uniform(0.8, 1.2)) / 0.02),
         dt=0.02,
         name=f"random-collision-{seed}",
     )
