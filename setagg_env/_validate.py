@@ -119,6 +119,16 @@ def same_shapes(**arrays: Any) -> tuple[int, ...]:
     return first
 
 
+def law_args(q: Any, qd: Any, offset: Any, A: Any) -> None:
+    """Shapes of a full-state law call, checked (values are not: a law is a batched kernel, NaN in
+    -> NaN out, docs/spec.md §7): ``q``, ``qd``, ``offset`` all ``(..., n, m)`` and ``A``
+    ``(..., n, n)``; a ``ValueError`` naming the arrays and their shapes otherwise."""
+    same_shapes(q=q, qd=qd, offset=offset)
+    sq, sa = np.shape(q), np.shape(A)
+    if len(sq) < 2 or len(sa) < 2 or sa[-2:] != (sq[-2], sq[-2]):
+        raise ValueError(f"A must have shape (..., n, n) with n = q.shape[-2]; got q {sq}, A {sa}")
+
+
 def positive_array(name: str, value: Any) -> np.ndarray:
     """A finite array whose entries are all ``> 0``."""
     arr = as_array(name, value)

@@ -135,6 +135,16 @@ REFUSED: list[tuple[str, Callable[[], object], str]] = [
         lambda: va.same_shapes(q=np.zeros((3, 2)), qd=np.zeros((4, 2))),
         "arrays must have the same shape; got q (3, 2), qd (4, 2)",
     ),
+    (
+        "10",
+        lambda: va.law_args(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), np.eye(4)),
+        "A must have shape (..., n, n) with n = q.shape[-2]; got q (3, 2), A (4, 4)",
+    ),
+    (
+        "10",
+        lambda: va.law_args(np.zeros((3, 2)), np.zeros((2, 2)), np.zeros((3, 2)), np.eye(3)),
+        "arrays must have the same shape; got q (3, 2), qd (2, 2), offset (3, 2)",
+    ),
     # 11. a validated scenario cannot be edited in place
     ("11", _edit_in_place("q0"), "read-only"),
     ("11", _edit_in_place("qd0"), "read-only"),
