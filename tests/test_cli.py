@@ -107,3 +107,66 @@ def test_console_script_entry_point():
     if "setagg" not in eps:
         pytest.skip("package not installed (pip install -e .)")
     assert eps["setagg"] == "setagg_env.cli:main"
+
+
+def _row(name: str, checks: list[dict], warnings: list[str]) -> dict:
+    m = {"max_dist_to_X0": 1.41, "max_pair_dist": 4.22, "min_pair_dist": 0.844}
+    return {
+        "name": name,
+        "metrics": m | {"max_speed_final": 0.47},
+        "checks": checks,
+        "warnings": warnings,
+        "wall": 1.0,
+    }
+
+
+def test_summary_reads_as_what_was_measured_against_the_paper(capsys):
+    """Issue 12: a PASS of an expected *non*-aggregation shows the comparison that holds
+    ("0.474 > 0.05", "does not aggregate"), never "(<= 0.05)" next to a larger value, and long
+    warnings are wrapped at word boundaries, not cut."""
+    import types
+
+    import numpy as np
+
+    from setagg_env.cli import _print_summary, check_expectations
+
+    sc = types.SimpleNamespace(
+        expect={"aggregates": False, "keeps_moving": True},
+        graph=types.SimpleNamespace(is_fixed=False),
+        sets=None,
+    )
+    roll = types.SimpleNamespace(
+        law=types.SimpleNamespace(avoids_collisions=True, r=0.2),
+        t=np.linspace(0, 10, 11),
+        qd=np.ones((11, 2, 2)),
+    )
+    m = {"max_pair_dist": 4.22, "max_speed_final": 0.474, "max_dist_to_X0": 1.41}
+    checks = check_expectations(sc, roll, m)
+    assert [c["ok"] for c in checks] == [True, True]
+    assert "not settled: final speed 0.474 > 0.05" in checks[0]["value"]
+    long = "UserWarning: " + " ".join(f"word{i}" for i in range(80)) + " theend"
+    _print_summary([_row("collision-switching", checks, [long])], 1.0)
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if "does not aggregate" in ln)
+    assert line.split()[0] == "PASS" and "(<=" not in line
+    assert "theend" in out and "…" not in out  # the whole warning, wrapped
+    assert all(len(ln) <= 100 for ln in out.splitlines() if "word" in ln)
+
+
+def test_figure_titles_fit_and_oscillating_trails_are_trimmed():
+    """Issue 12 figures: a long title is wrapped to the figure's width at word boundaries (no
+    clipping at either edge); a path many times the plot's size keeps only its latest part,
+    a converging one keeps all of it."""
+    import numpy as np
+
+    from setagg_env.plots import _fit, _trail_start
+
+    title = "nonconvex: control1 (Theorem 1 n/a: non-convex sets): positions and local sets " * 2
+    lines = _fit(title, 8.0, 11).splitlines()
+    assert len(lines) > 1 and all(len(ln) <= int(8.0 * 72 / (0.56 * 11)) for ln in lines)
+    assert " ".join(lines).split() == title.split()
+    t = np.linspace(0, 100, 2001)
+    wiggle = np.stack([np.cos(7 * t), np.sin(5 * t)], -1)[:, None, :].repeat(3, 1)  # (T, 3, 2)
+    assert _trail_start(wiggle, len(t) - 1, span=3.0) > 1500
+    straight = np.linspace(0, 1, 2001)[:, None, None] * np.ones((1, 3, 2))
+    assert _trail_start(straight, len(t) - 1, span=3.0) == 0
