@@ -181,6 +181,27 @@ class Scenario:
         }
 
 
+def _part(key: str, build: Callable[[Any], Any], d: Any) -> Any:
+    """``build(d)`` for the scenario's ``dynamics``/``law`` entry, with every key checked: a key
+    that does not round-trip through the built object's ``to_dict()`` is unknown and refused
+    (naming the scenario key, the bad key and the valid ones), and a constructor's
+    ``TypeError`` becomes a ``ValueError`` naming ``key``."""
+    if not isinstance(d, dict):
+        raise ValueError(f"scenario {key!r} must be a mapping with a 'type', got {d!r}")
+    try:
+        obj = build(d)
+    except TypeError as exc:
+        raise ValueError(f"scenario {key!r}: {exc}") from None
+    valid = sorted(obj.to_dict())
+    unknown = sorted(str(k) for k in d if k not in valid)
+    if unknown:
+        raise ValueError(
+            f"unknown key(s) {unknown} in scenario {key!r} ({d.get('type')!r}); valid keys are "
+            f"{valid}"
+        )
+    return obj
+
+
 def scenario_from_dict(d: dict[str, Any]) -> Scenario:
     """Build a scenario from a plain dict (the schema of :meth:`Scenario.to_dict`). A dict with
     ``base: NAME`` starts from a registered scenario and overrides the fields it gives."""
@@ -206,13 +227,13 @@ def scenario_from_dict(d: dict[str, Any]) -> Scenario:
         sc = make_scenario(base)
         kw: dict[str, Any] = {}
         if "dynamics" in d:
-            kw["dynamics"] = dynamics_from_dict(d["dynamics"])
+            kw["dynamics"] = _part("dynamics", dynamics_from_dict, d["dynamics"])
         if "sets" in d:
             kw["sets"] = [st.set_from_dict(s) for s in d["sets"]]
         if "graph" in d:
             kw["graph"] = gr.graph_from_dict(d["graph"])
         if "law" in d:
-            kw["law"] = None if d["law"] is None else ctl.law_from_dict(d["law"])
+            kw["law"] = None if d["law"] is None else _part("law", ctl.law_from_dict, d["law"])
         for key in ("q0", "qd0", "t_final", "dt", "name", "description"):
             if key in d:
                 kw[key] = d[key]
@@ -223,12 +244,12 @@ def scenario_from_dict(d: dict[str, Any]) -> Scenario:
                 f"scenario file needs '{key}' (or 'base: NAME' of a registered scenario)"
             )
     return Scenario(
-        dynamics=dynamics_from_dict(d["dynamics"]),
+        dynamics=_part("dynamics", dynamics_from_dict, d["dynamics"]),
         sets=[st.set_from_dict(s) for s in d["sets"]],
         graph=gr.graph_from_dict(d["graph"]),
         q0=d["q0"],
         qd0=d.get("qd0"),
-        law=None if d.get("law") is None else ctl.law_from_dict(d["law"]),
+        law=None if d.get("law") is None else _part("law", ctl.law_from_dict, d["law"]),
         t_final=d.get("t_final", 100.0),
         dt=d.get("dt", 0.01),
         name=d.get("name", "custom"),

@@ -23,7 +23,7 @@ from setagg_env import sets as st
 from setagg_env.batch import BatchCore
 from setagg_env.cli import main
 from setagg_env.options import parse_options
-from setagg_env.scenarios import load_scenario
+from setagg_env.scenarios import load_scenario, scenario_from_dict
 
 FIXED = se.make_scenario("fixed")
 
@@ -160,6 +160,18 @@ REFUSED: list[tuple[str, Callable[[], object], str]] = [
         "unknown key(s) ['center'] in a 'box' set dict",
     ),
     ("12", _core(randomize={"q0_rnage": 3}), "unknown randomize key(s) ['q0_rnage']"),
+    (
+        "12",
+        lambda: scenario_from_dict({"base": "fixed", "law": {"type": "control1", "k": 1, "kk": 2}}),
+        "scenario 'law': SetAggregation.__init__() got an unexpected keyword argument 'kk'",
+    ),
+    (
+        "12",
+        lambda: scenario_from_dict(
+            {"base": "fixed", "dynamics": {"type": "two_link_arm", "tehta": 1}}
+        ),
+        "unknown key(s) ['tehta'] in scenario 'dynamics' ('two_link_arm'); valid keys are",
+    ),
     ("12", _core(reward={"x_0": 1}), "unknown reward key(s) ['x_0']"),
     (
         "12",
