@@ -219,3 +219,56 @@ def test_fuzz_helpers_cover_valid_and_invalid(n_bad):
         except ValueError:
             err += 1
     assert (ok, err) == ((30, 0) if not n_bad else (0, 30))
+
+
+# ------------------------------------------------------------------ issue 12: the number rule
+
+ANY_SCALAR = hs.one_of(
+    hs.booleans(),
+    hs.integers(-(10**6), 10**6),
+    hs.floats(allow_nan=True, allow_infinity=True),
+    hs.text(max_size=6),
+    hs.sampled_from([None, [], [1.0], {}, np.bool_(True), np.float32(0.5), np.int64(3)]),
+)
+
+
+@FUZZ
+@given(value=ANY_SCALAR)
+def test_fuzz_number_options_refuse_bools_and_strings(value):
+    """Every scalar option of the env: a finite real > 0 builds (or fails naming the option for
+    another reason), anything else — bool, str, None, containers, NaN, <= 0 — is a ValueError
+    naming ``dt``; never a coercion."""
+    from setagg_env.batch import BatchCore
+
+    real = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+    good = real and np.isfinite(float(value)) and float(value) > 0
+    event("good" if good else "refused")
+    if good:
+        try:
+            core = BatchCore(dt=value)
+        except ValueError as exc:  # e.g. dt beyond what the horizon allows
+            assert "dt" in str(exc) or "max_cycles" in str(exc)
+        else:
+            assert core.dt == float(value)
+        return
+    with pytest.raises(ValueError, match="dt must be"):
+        BatchCore(dt=value)
+
+
+@FUZZ
+@given(seed=ANY_SCALAR)
+def test_fuzz_seed_value(seed):
+    """``seed_value``: None and integers >= 0 (numpy's too) pass as int; all else names seed."""
+    from setagg_env._validate import seed_value
+
+    ok = seed is None or (
+        isinstance(seed, int | np.integer) and not isinstance(seed, bool | np.bool_) and seed >= 0
+    )
+    if ok:
+        out = seed_value("seed", seed)
+        assert out is None if seed is None else (type(out) is int and out == seed)
+    else:
+        with pytest.raises(ValueError, match="seed must be None or an integer >= 0"):
+            seed_value("seed", seed)
