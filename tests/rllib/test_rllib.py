@@ -18,8 +18,11 @@ import pytest
 
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no report to Ray's makers
 
-pytest.importorskip("ray", reason="needs the rllib extra: pip install -e '.[rllib]'")
-pytest.importorskip("ray.rllib", reason="needs ray[rllib]: pip install -e '.[rllib]'")
+_OWN_VENV = (
+    "needs the rllib extra, which lives in its own venv (ray pins gymnasium): bash .ci/rllib.sh"
+)
+pytest.importorskip("ray", reason=_OWN_VENV)
+pytest.importorskip("ray.rllib", reason=_OWN_VENV)
 pytest.importorskip("torch", reason="needs torch (pip install torch==2.13.0)")
 
 import ray  # noqa: E402
