@@ -253,11 +253,7 @@ def _slots(cfg: EnvConfig, sc: Scenario, rz: Randomization | None, R: float | No
         if rz is not None and rz.graph is not None:
             K = n - 1
         else:
-            modes = (
-                sc.graph.graphs
-                if hasattr(sc.graph, "graphs")
-                else [getattr(sc.graph, "graph", sc.graph)]
-            )
+            modes = sc.graph.topologies()
             K = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
     else:
         K = _slot_count("neighbor_slots", cfg.neighbor_slots, n)
@@ -590,7 +586,7 @@ class BatchCore:
         if self._A_fixed is not None:
             return self._A_fixed
         g = self.scenario.graph
-        if hasattr(g, "mode"):
+        if g.kind == "switching":
             return g.adjacency(self.t + 1e-9 * self.dt)
         return np.stack([g.adjacency(float(ti)) for ti in self.t])  # continuously varying weights
 

@@ -134,6 +134,14 @@ class GraphProcess:
 
     n: int
     is_fixed: bool = False
+    #: what the graph is: ``"fixed"``, ``"switching"`` (piecewise constant) or
+    #: ``"time_varying"`` (continuous weights on a fixed edge set)
+    kind: str = "process"
+
+    def topologies(self) -> list[Graph]:
+        """The fixed graphs whose edge sets this process takes (one for fixed and
+        time-varying graphs, the modes of a switching one)."""
+        raise NotImplementedError
 
     def adjacency(self, t: float = 0.0) -> np.ndarray:
         """Adjacency at time ``t``: ``(n, n)`` (``(..., n, n)`` if batched), read-only."""
@@ -206,6 +214,10 @@ class Graph(GraphProcess):
     """
 
     is_fixed = True
+    kind = "fixed"
+
+    def topologies(self) -> list[Graph]:
+        return [self]
 
     def __init__(self, A: Any) -> None:
         arr = as_array("A", A)
@@ -659,6 +671,10 @@ class Switching(GraphProcess):
     """
 
     is_fixed = False
+    kind = "switching"
+
+    def topologies(self) -> list[Graph]:
+        return list(self.graphs)
 
     def __init__(
         self,
@@ -808,6 +824,10 @@ class TimeVarying(GraphProcess):
     """
 
     is_fixed = False
+    kind = "time_varying"
+
+    def topologies(self) -> list[Graph]:
+        return [self.graph]
 
     def __init__(
         self,

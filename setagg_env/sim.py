@@ -44,7 +44,7 @@ class Core:
         self.m = model.dim
         self.graph_fixed = bool(getattr(graph, "is_fixed", True))
         self._A0 = graph.adjacency(0.0) if self.graph_fixed else None
-        self._time_varying = (not self.graph_fixed) and not hasattr(graph, "mode")
+        self._time_varying = graph.kind == "time_varying"
         # the compiled step (numba, optional: setagg_env._fast) where it covers model and sets
         self._fast = _fast.plan(model, sets) if shift is None and backend != "numpy" else None
 

@@ -454,3 +454,13 @@ def test_switch_times_match_mode_changes(period: float, t0: float, a: float, spa
         prev = ts[k - 1] if k else a
         if t - prev > 1e-8 * period:  # mode() rounds within 1e-10 periods of a switch up
             assert s.mode(t) != s.mode(0.5 * (prev + t))
+
+
+def test_graph_kind_and_topologies():
+    """A graph says what it is (no attribute sniffing): kind and the edge sets it takes."""
+    g = G.ring(5)
+    s = G.Switching([G.ring(5), G.complete(5)], period=1.0)
+    tv = G.TimeVarying(G.path(5), lambda t: 1.0, 0.5, 2.0)
+    assert (g.kind, s.kind, tv.kind) == ("fixed", "switching", "time_varying")
+    assert g.topologies() == [g] and tv.topologies()[0] is tv.graph
+    assert [x.A.sum() for x in s.topologies()] == [10.0, 20.0]
