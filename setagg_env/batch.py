@@ -398,12 +398,10 @@ def _check_scenario(sc: Scenario, law: Any, rz: Randomization | None, r: float |
     if law is None or not law.avoids_collisions or r is None:
         return
     if rz is None:
-        rel = ctl.pair_offsets(sc.q0)
-        d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(sc.n, np.inf))
-        i, j = np.unravel_index(np.argmin(d), d.shape)
-        if d[i, j] <= r:
+        i, j, dij = mt.closest_pair(sc.q0)
+        if dij <= r:
             raise ValueError(
-                f"q0: agents {i} and {j} of {sc.name!r} start {d[i, j]:.4g} apart, within the "
+                f"q0: agents {i} and {j} of {sc.name!r} start {dij:.4g} apart, within the "
                 f"safety radius r={r} of {law.name} (Theorem 3 needs every initial distance > r)"
             )
     elif rz.min_separation is not None and rz.min_separation <= r:

@@ -9,14 +9,12 @@ import numpy as np
 
 from . import _fast
 from . import control as ctl
+from .control import PAIR_SEARCH_MIN_N  # from this many agents on, pairs come from a k-d tree
 
 
 def _pair_sq(q: np.ndarray) -> np.ndarray:
     rel = ctl.pair_offsets(q)
     return np.einsum("...ijm,...ijm->...ij", rel, rel)
-
-
-PAIR_SEARCH_MIN_N = 128  # from this many agents on, the nearest pair comes from a k-d tree
 
 
 def min_pair_distance(q: np.ndarray) -> np.ndarray:
@@ -35,6 +33,27 @@ def min_pair_distance(q: np.ndarray) -> np.ndarray:
         return _fast.min_pair_distance(q.reshape((-1,) + q.shape[-2:])).reshape(q.shape[:-2])
     s = _pair_sq(q) + np.where(np.eye(n, dtype=bool), np.inf, 0.0)
     return np.sqrt(s.min(axis=(-1, -2)))
+
+
+def closest_pair(q: np.ndarray) -> tuple[int, int, float]:
+    """``(i, j, ‖q_i − q_j‖)`` of the closest pair of one configuration ``q (n, m)`` (``i < j``;
+    ``(0, 0, inf)`` for n < 2): all pairs below :data:`PAIR_SEARCH_MIN_N` agents, a k-d tree
+    (O(n log n) time, O(n) memory) from there on."""
+    q = np.asarray(q, dtype=np.float64)
+    n = q.shape[0]
+    if n < 2:
+        return 0, 0, float("inf")
+    if n < PAIR_SEARCH_MIN_N:
+        s = _pair_sq(q) + np.diag(np.full(n, np.inf))
+        i, j = np.unravel_index(np.argmin(s), s.shape)
+    else:
+        from scipy.spatial import cKDTree
+
+        dist, idx = cKDTree(q).query(q, k=2)
+        i = int(np.argmin(dist[:, 1]))
+        j = int(idx[i, 1])
+    i, j = sorted((int(i), int(j)))
+    return i, j, float(np.sqrt(np.sum((q[i] - q[j]) ** 2)))
 
 
 def min_pair_distance_tree(q: np.ndarray) -> np.ndarray:
@@ -141,6 +160,7 @@ __all__ = [
     "max_pair_distance",
     "min_pair_distance",
     "min_pair_distance_tree",
+    "closest_pair",
     "rollout_metrics",
     "speeds",
     "time_to_eps",

@@ -14,28 +14,11 @@ import numpy as np
 
 from . import control as ctl
 from . import graphs as gr
+from . import metrics as mt
 from . import sets as st
 from ._validate import as_array, positive
 from .dynamics import Lagrangian, TwoLinkArm, dynamics_from_dict
 from .options import load_yaml_file
-
-
-def _closest_pair(q: np.ndarray) -> tuple[int, int, float]:
-    """``(i, j, ‖q_i − q_j‖)`` of the closest pair of ``q (n, m)``: all pairs for small ``n``, a
-    k-d tree (O(n log n) time, O(n) memory) from 128 agents on."""
-    n = q.shape[0]
-    if n < 2:
-        return 0, 0, float("inf")
-    if n < 128:
-        rel = ctl.pair_offsets(q)
-        d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(n, np.inf))
-        i, j = np.unravel_index(np.argmin(d), d.shape)
-        return int(i), int(j), float(d[i, j])
-    from scipy.spatial import cKDTree
-
-    dist, idx = cKDTree(q).query(q, k=2)
-    i = int(np.argmin(dist[:, 1]))
-    return i, int(idx[i, 1]), float(dist[i, 1])
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -156,7 +139,7 @@ class Scenario:
         else:
             gr.check_connectivity(self.graph, theorem, horizon=self.t_final)
         if law.avoids_collisions:
-            i, j, dij = _closest_pair(self.q0)
+            i, j, dij = mt.closest_pair(self.q0)
             if dij <= law.r:  # type: ignore[attr-defined]
                 raise ValueError(
                     f"q0: agents {i} and {j} start {dij:.4g} apart, within the safety radius "
