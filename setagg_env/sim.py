@@ -17,6 +17,23 @@ from .metrics import min_pair_distance
 # ------------------------------------------------------------------------------- core
 
 
+def rk4(f: Any, t: float, q: np.ndarray, qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of the second-order system ``q̈ = f(t, q, q̇)`` (the numpy
+    integrator; the compiled kernels of :mod:`setagg_env._fast` run the same stages in their own
+    data layouts — per env, blocks of envs, one arm — pinned to this one by
+    ``tests/test_speed_paths.py`` and justified by ``benchmarks/throughput.py``'s core rows)."""
+    k1v = f(t, q, qd)
+    k2x = qd + 0.5 * h * k1v
+    k2v = f(t + 0.5 * h, q + 0.5 * h * qd, k2x)
+    k3x = qd + 0.5 * h * k2v
+    k3v = f(t + 0.5 * h, q + 0.5 * h * k2x, k3x)
+    k4x = qd + h * k3v
+    k4v = f(t + h, q + h * k3x, k4x)
+    q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
+    qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return q_new, qd_new
+
+
 class Core:
     """Scenario arrays made once: model, per-agent sets (with an optional per-env ``shift``),
     graph. Every method is array in, array out, batched over ``(E, n, m)``."""
@@ -71,16 +88,7 @@ class Core:
         if self._fast is not None and q.ndim == 3 and np.shape(q) == np.shape(qd):
             return _fast.rk4_hold(self._fast, q, qd, tau, h)
         acc = self.model.accel
-        k1v = acc(q, qd, tau)
-        k2x = qd + 0.5 * h * k1v
-        k2v = acc(q + 0.5 * h * qd, k2x, tau)
-        k3x = qd + 0.5 * h * k2v
-        k3v = acc(q + 0.5 * h * k2x, k3x, tau)
-        k4x = qd + h * k3v
-        k4v = acc(q + h * k3x, k4x, tau)
-        q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
-        qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
-        return q_new, qd_new
+        return rk4(lambda _t, x, v: acc(x, v, tau), 0.0, q, qd, h)
 
     def rk4_law(
         self,
@@ -107,16 +115,7 @@ class Core:
             tau = law(x, v, self.offset(x), a, self.model)
             return self.model.accel(x, v, tau)
 
-        k1v = f(t, q, qd)
-        k2x = qd + 0.5 * h * k1v
-        k2v = f(t + 0.5 * h, q + 0.5 * h * qd, k2x)
-        k3x = qd + 0.5 * h * k2v
-        k3v = f(t + 0.5 * h, q + 0.5 * h * k2x, k3x)
-        k4x = qd + h * k3v
-        k4v = f(t + h, q + h * k3x, k4x)
-        q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
-        qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
-        return q_new, qd_new
+        return rk4(f, t, q, qd, h)
 
     def segments(self, t0: float, t1: float) -> list[tuple[float, float]]:
         """``[t0, t1]`` split at the graph's switch instants (a switch lands on a step boundary)."""
