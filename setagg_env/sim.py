@@ -430,16 +430,7 @@ def simulate(
     row k of ``tau`` is the law at the recorded state ``x(t_k)``: with ``control_dt``, the torque
     held on ``[t_k, t_k + control_dt)``.
     """
-    if not hasattr(scenario, "core") or not hasattr(scenario, "validate_for"):
-        raise ValueError(f"scenario must be a setagg_env.Scenario, got {scenario!r}")
-    law = scenario.law if law is None else law
-    if law is None:
-        raise ValueError("law is None and the scenario has no default law: pass law=")
-    if not isinstance(law, ctl.Law):
-        raise ValueError(
-            "law must be a setagg_env.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
-            f"got {law!r}"
-        )
+    law = _checked_law(scenario, law)
     t_final = positive("t_final", scenario.t_final if t_final is None else t_final)
     dt = positive("dt", scenario.dt if dt is None else dt)
     choice("method", method, ("rk4", "solve_ivp"))
@@ -458,107 +449,135 @@ def simulate(
     core = scenario.core()
     q = scenario.q0[None].astype(np.float64).copy()
     qd = scenario.qd0[None].astype(np.float64).copy()
-    barrier = (law.R, law.r) if law.avoids_collisions else None
-
-    ts, qs, qds, taus, As = [], [], [], [], []
-
-    def record(t, q, qd, tau):
-        ts.append(t)
-        qs.append(q[0].copy())
-        qds.append(qd[0].copy())
-        taus.append(tau[0].copy())
-        As.append(np.broadcast_to(core.adjacency(t), (core.n, core.n)).copy())
+    if method == "solve_ivp":
+        advance = _IvpStepper(core, law, hold, rtol, atol)
+    else:
+        advance = _Rk4Stepper(core, law, hold, period, int(round(period / dt)))
 
     def sample(t, q, qd):
         # sample-and-hold: the torque held on [t, t + control_dt), with that interval's graph
         # (graph switches land on control boundaries)
         return core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
 
+    record = _Recorder(core)
     bar = _progress(n_steps, progress, getattr(scenario, "name", "simulate"))
-    n_sub_total = 0
-    if method == "solve_ivp":
+    t = 0.0
+    tau = sample(t, q, qd) if hold else core.tau(law, t, q, qd)
+    record(t, q, qd, tau)
+    for step in range(n_steps):
+        t1 = (step + 1) * period
+        q, qd = advance(t, t1, q, qd, tau)  # with hold, tau is the sample taken at t
+        t = t1
+        if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+            raise FloatingPointError(
+                f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
+                f"(={control_dt}); docs/spec.md §7: sample-and-hold of control1 on the arm "
+                "needs k·dt·37 < 2"
+            )
+        if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
+            tau = sample(t, q, qd)
+        if (step + 1) % rec_every == 0:
+            if not hold:  # continuous feedback: the law at x(t_k) with the graph at t_k
+                tau = core.tau(law, t, q, qd)
+            record(t, q, qd, tau)
+        bar.update(1)
+    bar.close()
+    return record.rollout(
+        law=law, scenario=scenario, dt=dt, control_dt=control_dt, method=method,
+        info={"substeps": advance.substeps},
+    )  # fmt: skip
+
+
+def _checked_law(scenario: Any, law: ctl.Law | None) -> ctl.Law:
+    if not hasattr(scenario, "core") or not hasattr(scenario, "validate_for"):
+        raise ValueError(f"scenario must be a setagg_env.Scenario, got {scenario!r}")
+    law = scenario.law if law is None else law
+    if law is None:
+        raise ValueError("law is None and the scenario has no default law: pass law=")
+    if not isinstance(law, ctl.Law):
+        raise ValueError(
+            "law must be a setagg_env.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
+            f"got {law!r}"
+        )
+    return law
+
+
+class _Recorder:
+    """The rows of a :class:`Rollout`, shared by both integrators of :func:`simulate`."""
+
+    def __init__(self, core: Core) -> None:
+        self.core = core
+        self.ts: list[float] = []
+        self.qs: list[np.ndarray] = []
+        self.qds: list[np.ndarray] = []
+        self.taus: list[np.ndarray] = []
+        self.As: list[np.ndarray] = []
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
+        n = self.core.n
+        self.ts.append(t)
+        self.qs.append(q[0].copy())
+        self.qds.append(qd[0].copy())
+        self.taus.append(tau[0].copy())
+        self.As.append(np.broadcast_to(self.core.adjacency(t), (n, n)).copy())
+
+    def rollout(self, **fields: Any) -> Rollout:
+        return Rollout(
+            t=np.asarray(self.ts), q=np.asarray(self.qs), qd=np.asarray(self.qds),
+            tau=np.asarray(self.taus), A=np.asarray(self.As), **fields,
+        )  # fmt: skip
+
+
+class _Rk4Stepper:
+    """:func:`simulate`'s fixed-step RK4 over one period: the held torque in ``substeps`` steps,
+    or the law at every stage with the step-size control of collision-avoiding laws."""
+
+    def __init__(self, core: Core, law: ctl.Law, hold: bool, period: float, substeps: int):
+        self.core, self.law, self.hold = core, law, hold
+        self.period, self.n_sub = period, substeps
+        self.barrier = (law.R, law.r) if law.avoids_collisions else None
+        self.substeps = 0  # substeps taken by the step-size control (continuous feedback)
+
+    def __call__(self, t, t1, q, qd, tau):
+        if self.hold:
+            return self.core.step_hold(tau, q, qd, self.period, self.n_sub)
+        q, qd, ns = self.core.step_law(self.law, t, q, qd, self.period, self.barrier)
+        self.substeps += ns
+        return q, qd
+
+
+class _IvpStepper:
+    """:func:`simulate`'s reference: scipy's DOP853 over one period, split at graph switches."""
+
+    def __init__(self, core: Core, law: ctl.Law, hold: bool, rtol: float, atol: float):
+        self.core, self.law, self.hold, self.rtol, self.atol = core, law, hold, rtol, atol
+        self.substeps = 0
+
+    def _unpack(self, y):
+        n, m = self.core.n, self.core.m
+        return y[: n * m].reshape(1, n, m), y[n * m :].reshape(1, n, m)
+
+    def _rhs(self, tt, y, A, tau_h):
+        core, law = self.core, self.law
+        x, v = self._unpack(y)
+        if tau_h is None:
+            a = core.adjacency(tt) if core._time_varying else A
+            tau_h = law(x, v, core.offset(x), a, core.model)
+        return np.concatenate([v.ravel(), core.model.accel(x, v, tau_h).ravel()])
+
+    def __call__(self, t, t1, q, qd, tau):
         from scipy.integrate import solve_ivp
 
-        n, m = core.n, core.m
-
-        def unpack(y):
-            return y[: n * m].reshape(1, n, m), y[n * m :].reshape(1, n, m)
-
-        def rhs_law(tt, y, A):
-            x, v = unpack(y)
-            a = core.adjacency(tt) if core._time_varying else A
-            return np.concatenate(
-                [
-                    v.ravel(),
-                    core.model.accel(x, v, law(x, v, core.offset(x), a, core.model)).ravel(),
-                ]
-            )
-
-        t = 0.0
-        tau_h = sample(t, q, qd) if hold else None
-        record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
-        for step in range(n_steps):
-            t1 = (step + 1) * period
-            y = np.concatenate([q.ravel(), qd.ravel()])
-            for a, b in core.segments(t, t1):
-                A = core.adjacency(0.5 * (a + b))
-                if hold:
-                    fun = lambda tt, yy, tau_h=tau_h: np.concatenate(  # noqa: E731
-                        [unpack(yy)[1].ravel(), core.model.accel(*unpack(yy), tau_h).ravel()]
-                    )
-                else:
-                    fun = lambda tt, yy, A=A: rhs_law(tt, yy, A)  # noqa: E731
-                sol = solve_ivp(fun, (a, b), y, method="DOP853", rtol=rtol, atol=atol)
-                if not sol.success:
-                    raise RuntimeError(f"solve_ivp failed on [{a}, {b}]: {sol.message}")
-                y = sol.y[:, -1]
-            q, qd = unpack(y)
-            t = t1
-            if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
-                tau_h = sample(t, q, qd)
-            if (step + 1) % rec_every == 0:
-                record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
-            bar.update(1)
-    else:
-        substeps = int(round(period / dt))
-        t = 0.0
-        tau = sample(t, q, qd) if hold else core.tau(law, t, q, qd)
-        record(t, q, qd, tau)
-        for step in range(n_steps):
-            t1 = (step + 1) * period
-            if hold:  # tau: the sample taken at t
-                q, qd = core.step_hold(tau, q, qd, period, substeps)
-            else:
-                q, qd, ns = core.step_law(law, t, q, qd, period, barrier)
-                n_sub_total += ns
-            t = t1
-            if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
-                raise FloatingPointError(
-                    f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
-                    f"(={control_dt}); docs/spec.md §7: sample-and-hold of control1 on the arm "
-                    "needs k·dt·37 < 2"
-                )
-            if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
-                tau = sample(t, q, qd)
-            if (step + 1) % rec_every == 0:
-                if not hold:  # continuous feedback: the law at x(t_k) with the graph at t_k
-                    tau = core.tau(law, t, q, qd)
-                record(t, q, qd, tau)
-            bar.update(1)
-    bar.close()
-    return Rollout(
-        t=np.asarray(ts),
-        q=np.asarray(qs),
-        qd=np.asarray(qds),
-        tau=np.asarray(taus),
-        A=np.asarray(As),
-        law=law,
-        scenario=scenario,
-        dt=dt,
-        control_dt=control_dt,
-        method=method,
-        info={"substeps": n_sub_total},
-    )
+        y = np.concatenate([q.ravel(), qd.ravel()])
+        tau_h = tau if self.hold else None
+        for a, b in self.core.segments(t, t1):
+            A = self.core.adjacency(0.5 * (a + b))
+            fun = lambda tt, yy, A=A: self._rhs(tt, yy, A, tau_h)  # noqa: E731
+            sol = solve_ivp(fun, (a, b), y, method="DOP853", rtol=self.rtol, atol=self.atol)
+            if not sol.success:
+                raise RuntimeError(f"solve_ivp failed on [{a}, {b}]: {sol.message}")
+            y = sol.y[:, -1]
+        return self._unpack(y)
 
 
 class _NoBar:
