@@ -20,9 +20,21 @@ def _floors() -> dict[str, int]:
         m = re.match(r"^(\d+)\.\s+(.*)$", line.strip())
         if not m:
             continue
-        for name in re.findall(r"`([\w.]+)`", m.group(2).split("—")[0]):
+        for name in re.findall(r"`([\w.]+(?:\.\*)?)`", m.group(2).split("—")[0]):
             out[name] = int(m.group(1))
     return out
+
+
+def _floor_of(name: str, floors: dict[str, int]) -> int | None:
+    """A module's floor: its own entry, or its package's ``pkg.*`` entry (subpackages)."""
+    if name in floors:
+        return floors[name]
+    parts = name.split(".")
+    for k in range(len(parts) - 1, 0, -1):
+        star = ".".join(parts[:k]) + ".*"
+        if star in floors:
+            return floors[star]
+    return None
 
 
 def _modules() -> dict[str, Path]:
@@ -59,10 +71,14 @@ def _imports(name: str, path: Path, mods: dict[str, Path]) -> set[str]:
 
 
 def test_every_module_has_a_floor():
-    floors = _floors()
-    missing = sorted(set(_modules()) - set(floors))
+    floors, mods = _floors(), _modules()
+    missing = sorted(m for m in mods if _floor_of(m, floors) is None)
     assert not missing, f"modules missing from docs/design.md's floors: {missing}"
-    stale = sorted(set(floors) - set(_modules()))
+
+    def exists(f: str) -> bool:
+        return any(m.startswith(f[:-1]) for m in mods) if f.endswith(".*") else f in mods
+
+    stale = sorted(f for f in floors if not exists(f))
     assert not stale, f"docs/design.md names modules that do not exist: {stale}"
 
 
@@ -73,8 +89,9 @@ def test_no_upward_import():
         for dep in sorted(_imports(name, path, mods)):
             if dep in PACKAGES:
                 continue  # package re-exports: checked through the modules they re-export
-            if floors[dep] > floors[name]:
-                upward.append(f"{name} (floor {floors[name]}) -> {dep} (floor {floors[dep]})")
+            fn, fd = _floor_of(name, floors), _floor_of(dep, floors)
+            if fd > fn:
+                upward.append(f"{name} (floor {fn}) -> {dep} (floor {fd})")
     assert not upward, "upward imports:\n" + "\n".join(upward)
 
 

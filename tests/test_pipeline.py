@@ -177,3 +177,33 @@ def test_episode_scenario_replays_the_sampled_start():
     _, r2, *_ = b2.step(a)
     np.testing.assert_allclose(r.q[0], b2.q[1], atol=1e-12)
     np.testing.assert_allclose(r1[0], r2[1], atol=1e-9)  # the same reward: sets, X0, graph
+
+
+def test_components_are_injected():
+    """The core takes its components in the constructor; an injected reward is called (the
+    fused compiled path is only for the stock components)."""
+    from setagg_env.batch import Reward, Termination
+
+    base = BatchCore(scenario="fixed", randomize=True)
+
+    class Doubled(Reward):
+        def __call__(self, *args, **kw):
+            r, info = super().__call__(*args, **kw)
+            return 2 * r, info
+
+    rw = base.reward_fn
+    doubled = Doubled(
+        rw.weights, x0=rw.x0, r=rw.r, eps=rw.eps, dt=rw.dt, needs_spread=rw.needs_spread,
+        compiled=rw.compiled,
+    )  # fmt: skip
+    b = BatchCore(
+        scenario="fixed", randomize=True, reward_fn=doubled, termination=Termination(False, 3)
+    )
+    for x in (base, b):
+        x.reset(seeds=[0])
+    a = np.full((1, b.n, b.m), 0.3)
+    _, r0, *_ = base.step(a)
+    _, r1, _, trunc, _ = b.step(a)
+    np.testing.assert_allclose(r1, 2 * r0, rtol=1e-12)
+    b.step(a)
+    assert b.step(a)[3].all() and not trunc.any()  # truncated after 3 steps, not max_cycles

@@ -370,10 +370,10 @@ def test_intersection_misc():
     # the outline is Sutherland-Hodgman's exact clip (no optional shapely branch): two
     # overlapping squares meet in the unit square, a disk pair in a lens of the right area
     sq = Intersection([Box([0, 0], [2, 2]), HalfSpace([-1, -1], -2)]).outline()
-    assert abs(S._signed_area(S._ccw(sq[:-1])) - 2.0) < 1e-12
+    assert abs(S.convex._signed_area(S.intersection._ccw(sq[:-1])) - 2.0) < 1e-12
     lens = Intersection([Ball([0, 0], 1), Ball([1, 0], 1)]).outline(4096)
     area = 2 * np.arccos(0.5) - 0.5 * np.sqrt(3)  # two circular segments of unit disks
-    assert abs(S._signed_area(S._ccw(lens[:-1])) - area) < 1e-3
+    assert abs(S.convex._signed_area(S.intersection._ccw(lens[:-1])) - area) < 1e-3
     assert Intersection([Ball([0, 0], 1), Ball([3, 0], 1)]).is_empty()
     assert Intersection([Box([0, 0], [1, 1]), Box([2, 2], [3, 3])]).is_empty()
     assert Intersection([HalfSpace([1, 0], 0), HalfSpace([-1, 0], -1)]).is_empty()
