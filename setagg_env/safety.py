@@ -1,24 +1,341 @@
-"""Safety filter for any policy (the ``safety_filter=`` env option): placeholder interface.
+"""Safety filter for any policy (the ``safety_filter=`` env option; issue 13, ``docs/safety.md``).
 
-``make_safety_filter(option, ...)`` returns ``None`` for ``False`` and otherwise a callable
-``filt(q, qd, tau) -> FilterResult`` over ``(E, n, m)`` arrays; the env's action pipeline calls it
-on the clipped proposal and applies ``result.tau``.
+``make_safety_filter(option, ...)`` returns ``None`` for ``False`` and otherwise a
+:class:`SafetyFilter`: ``filt(q, qd, tau) -> FilterResult`` over ``(E, n, m)`` arrays. The env's
+action pipeline calls it on the clipped proposal and applies ``result.tau`` for ``dt``.
+
+The guarantee (proof in ``docs/safety.md``): with braking reach ``ρ(v) = v²/(2A) + v·dt`` the
+admissible set is ``S = {‖q̇_i‖ ≤ v_max, ‖q_i − q_j‖ ≥ r_s + ρ_i + ρ_j for every pair}``,
+``r_s = r + margin``. Each agent splits the slack of every pair it senses (``‖q_i − q_j‖ < R``)
+into two half-spaces ``r_s`` apart and certifies a held torque by simulating its *own* period
+with the env's integrator: every substep point in its half-space (and within ``reach`` of its
+start), and its braking ball ``B(q_i(dt), ρ(q̇_i(dt)))`` in the half-space at the end, with
+``‖q̇_i(dt)‖ ≤ v_max``. Half-spaces are convex, so the swept segments of a pair stay ``≥ r_s``
+apart, and the next state is in ``S`` again. The braking backup certifies from every state of
+``S`` where Lemma B (checked at run time, ``braking_lemma_slack``) holds.
 """
 
 from __future__ import annotations
 
+import types
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from . import dynamics as dy
+from . import sim
+
+try:  # the compiled arm kernel (optional, like the env's core)
+    from . import _fast
+    from . import _fast_safety as _fs
+except ImportError:  # pragma: no cover - installs without numba
+    _fast = None
+    _fs = None
+
 
 @dataclass
 class FilterResult:
+    """What :class:`SafetyFilter` returns for one control period (``(E, n)`` flags)."""
+
     tau: np.ndarray  # (E, n, m) applied torque, inside the torque box
     active: np.ndarray  # (E, n) bool: the filter changed this agent's torque
     correction: np.ndarray  # (E, n): ||tau_filtered - tau_proposed|| / tau_max
     infeasible: np.ndarray  # (E, n) bool: no certified action existed; the backup was applied
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The filter's parameters (``safety_filter={...}``); ``None`` means computed from θ.
+
+    - ``v_max``: speed limit ‖q̇_i‖ (rad/s) at the end of every period
+    - ``accel``: the braking deceleration A (rad/s²) of ρ(v); default ``accel_fraction`` of the
+      deceleration the torque box guarantees in every direction at ``v_max`` (docs/safety.md)
+    - ``accel_fraction``: that fraction (0, 1]
+    - ``brake_fraction``: the backup brakes at ``brake_fraction·A_box(v_max)`` (≥ A, harder than
+      ρ assumes: the slack of Lemma B)
+    - ``margin``: added to the safety radius r (absolute, rad): covers integrator round-off
+    - ``iters``: bisection steps on the segment from the proposal to the backup
+    """
+
+    v_max: float = 2.0
+    accel: float | None = None
+    accel_fraction: float = 0.6
+    brake_fraction: float = 0.95
+    margin: float = 1e-3
+    iters: int = 10
+    backend: str = "auto"
+
+
+_VALID = tuple(SafetyParams.__dataclass_fields__)
+
+
+def _parse(option: Any) -> SafetyParams:
+    if option is True:
+        return SafetyParams()
+    if not isinstance(option, dict):
+        raise ValueError(
+            f"safety_filter must be False, True or a dict of parameters {list(_VALID)}, "
+            f"got {option!r}"
+        )
+    unknown = sorted(set(option) - set(_VALID))
+    if unknown:
+        raise ValueError(
+            f"unknown option safety_filter.{unknown[0]}; valid keys are "
+            + ", ".join(f"safety_filter.{k}" for k in _VALID)
+        )
+    p = SafetyParams(**option)
+    for name in ("v_max", "margin"):
+        v = getattr(p, name)
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"safety_filter.{name} must be a finite number > 0, got {v!r}")
+    if p.accel is not None and not (
+        isinstance(p.accel, (int, float)) and np.isfinite(p.accel) and p.accel > 0
+    ):
+        raise ValueError(f"safety_filter.accel must be None or a number > 0, got {p.accel!r}")
+    if not (isinstance(p.accel_fraction, (int, float)) and 0 < p.accel_fraction <= 1):
+        raise ValueError(
+            f"safety_filter.accel_fraction must be in (0, 1], got {p.accel_fraction!r}"
+        )
+    if not (isinstance(p.brake_fraction, (int, float)) and 0 < p.brake_fraction <= 1):
+        raise ValueError(
+            f"safety_filter.brake_fraction must be in (0, 1], got {p.brake_fraction!r}"
+        )
+    if not (isinstance(p.iters, int) and 1 <= p.iters <= 60):
+        raise ValueError(f"safety_filter.iters must be an int in [1, 60], got {p.iters!r}")
+    if p.backend not in ("auto", "numpy", "numba"):
+        raise ValueError(
+            f"safety_filter.backend must be 'auto', 'numpy' or 'numba', got {p.backend!r}"
+        )
+    return p
+
+
+def box_deceleration(model: Any, tau_max: float, v: float, n: int = 1) -> float:
+    """The deceleration ``A_box(v)`` that the torque box guarantees in every direction at speed
+    ``‖q̇‖ ≤ v`` for every configuration: ``min_k (τ_max − max|(C q̇)_k|) / max‖M_k‖`` over agents
+    (docs/safety.md §2). Two-link arm: ``‖M_k‖`` is largest at ``cos q_y = ±1``;
+    ``|(Cq̇)_1| ≤ |θ2|·φ·v²`` (φ = (1+√5)/2, the largest eigenvalue of ``[[0,1],[1,1]]``),
+    ``|(Cq̇)_2| ≤ |θ2|·v²``. Point mass: ``τ_max / mass``. ``None`` for other models."""
+    if isinstance(model, dy.TwoLinkArm):
+        th = np.broadcast_to(model.theta, (max(n, 1), 3)) if model.theta.ndim == 1 else model.theta
+        t1, t2, t3 = th[:, 0], th[:, 1], th[:, 2]
+        row1 = np.maximum(np.hypot(t1 + 2 * t2, t3 + t2), np.hypot(t1 - 2 * t2, t3 - t2))
+        row2 = np.maximum(np.hypot(t3 + t2, t3), np.hypot(t3 - t2, t3))
+        phi = 0.5 * (1 + np.sqrt(5.0))
+        a1 = (tau_max - np.abs(t2) * phi * v * v) / row1
+        a2 = (tau_max - np.abs(t2) * v * v) / row2
+        return float(np.min(np.minimum(a1, a2)))
+    if isinstance(model, dy.PointMass):
+        return float(tau_max / np.max(model.mass))
+    return None  # type: ignore[return-value]
+
+
+class SafetyFilter:
+    """The certified-action filter (docs/safety.md). Call it on ``(E, n, m)`` float64 arrays."""
+
+    def __init__(
+        self,
+        p: SafetyParams,
+        *,
+        model: Any,
+        tau_max: float,
+        dt: float,
+        substeps: int,
+        R: float,
+        r: float,
+    ) -> None:
+        self.p, self.model = p, model
+        self.tau_max, self.dt, self.substeps = float(tau_max), float(dt), int(substeps)
+        self.R, self.r = float(R), float(r)
+        self.r_s = self.r + p.margin
+        a_box = box_deceleration(model, self.tau_max, p.v_max, self._n_hint())
+        if p.accel is None:
+            if a_box is None:
+                raise ValueError(
+                    f"safety_filter.accel has no default for the model {type(model).__name__}: "
+                    "set safety_filter.accel to a deceleration its torque bound guarantees"
+                )
+            if a_box <= 0:
+                raise ValueError(
+                    f"tau_max={tau_max} cannot brake the model at safety_filter.v_max={p.v_max} "
+                    "(Coriolis terms exceed the torque bound): lower safety_filter.v_max or "
+                    "raise tau_max"
+                )
+            self.A = p.accel_fraction * a_box
+            self.A_brake = max(self.A, p.brake_fraction * a_box)
+        else:
+            self.A = float(p.accel)
+            self.A_brake = max(self.A, p.brake_fraction * a_box) if a_box else self.A
+        self.a_box = a_box
+        self.rho_max = self.rho(p.v_max)
+        # the reach δ: how far an agent may move in one period (unsensed pairs, docs/safety.md)
+        self.reach = 0.5 * (self.R - self.r_s) - self.rho_max
+        if self.reach < p.v_max * self.dt:
+            raise ValueError(
+                f"sensing_radius R={R} is too small for the filter: need R ≥ r + margin + "
+                f"2·(ρ(v_max) + v_max·dt) = {self.r_s + 2 * (self.rho_max + p.v_max * dt):.4g} "
+                f"(ρ(v_max)={self.rho_max:.4g} with A={self.A:.4g}); lower "
+                "safety_filter.v_max or raise sensing_radius"
+            )
+        self._theta: np.ndarray | None = None
+        use_numba = p.backend != "numpy" and isinstance(model, dy.TwoLinkArm) and _fs is not None
+        if p.backend == "numba" and not use_numba:
+            raise ValueError(
+                "safety_filter.backend='numba' needs numba and the two-link arm: use 'auto'"
+            )
+        self.numba = use_numba
+
+    def _n_hint(self) -> int:
+        th = getattr(self.model, "theta", None)
+        return th.shape[0] if th is not None and th.ndim == 2 else 1
+
+    def rho(self, v: Any) -> Any:
+        """Braking reach ``ρ(v) = v²/(2A) + v·dt`` (docs/safety.md, Lemma B)."""
+        return v * v / (2.0 * self.A) + v * self.dt
+
+    # -- the pieces, batched
+    def backup(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Braking torque ``τ_b = clip(M(q)α_b + C(q, q̇)q̇)``,
+        ``α_b = −min(A_brake, ‖q̇‖/dt)·q̇/‖q̇‖`` (docs/safety.md, Lemma B)."""
+        sp = np.linalg.norm(qd, axis=-1, keepdims=True)
+        a = np.minimum(self.A_brake, sp / self.dt)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            alpha = np.where(sp > 0, -a * qd / np.where(sp > 0, sp, 1.0), 0.0)
+        tb = self.model.Mv(q, alpha) + self.model.Cqd(q, qd)
+        tb = np.clip(tb, -self.tau_max, self.tau_max)
+        return np.where(np.isfinite(tb), tb, 0.0)
+
+    def _constraints(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Per ordered pair ``(i, j)`` sensed by i: unit normal ``n_ij`` ``(E, n, n, m)``, bound
+        ``b_ij`` (i keeps ``n_ij·p ≥ b_ij``) and the mask ``(E, n, n)``."""
+        dq = q[..., :, None, :] - q[..., None, :, :]
+        d = np.linalg.norm(dq, axis=-1)
+        n = q.shape[-2]
+        mask = (d < self.R) & ~np.eye(n, dtype=bool)
+        rho = self.rho(np.linalg.norm(qd, axis=-1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nv = dq / np.where(mask, d, 1.0)[..., None]
+        g = d - self.r_s - rho[..., :, None] - rho[..., None, :]
+        c = d - rho[..., :, None] - 0.5 * g  # i's boundary, measured from q_j along n_ij
+        b = np.einsum("...ijm,...jm->...ij", nv, q) + c
+        return nv, b, mask
+
+    def admissible(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(E, n)``: agent i's speed ``≤ v_max`` and every sensed pair has
+        ``‖q_i − q_j‖ ≥ r_s + ρ_i + ρ_j`` (the admissible set S of docs/safety.md)."""
+        q, qd = _as3(q, "q"), _as3(qd, "qd")
+        dq = q[..., :, None, :] - q[..., None, :, :]
+        d = np.linalg.norm(dq, axis=-1)
+        rho = self.rho(np.linalg.norm(qd, axis=-1))
+        n = q.shape[-2]
+        need = self.r_s + rho[..., :, None] + rho[..., None, :]
+        bad = (d < need) & ~np.eye(n, dtype=bool)
+        return (np.linalg.norm(qd, axis=-1) <= self.p.v_max) & ~bad.any(-1)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> FilterResult:
+        q, qd, tau = _as3(q, "q"), _as3(qd, "qd"), _as3(tau, "tau")
+        if not (q.shape == qd.shape == tau.shape):
+            raise ValueError(
+                f"q, qd, tau must have one shape (E, n, m), got {q.shape}, {qd.shape}, {tau.shape}"
+            )
+        tb = self.backup(q, qd)
+        if self.numba and q.shape[-1] == 2:
+            out, active, infeasible = self._numba(q, qd, tau, tb)
+        else:
+            out, active, infeasible = self._numpy(q, qd, tau, tb)
+        out = np.clip(out, -self.tau_max, self.tau_max)  # round-off of the segment, never NaN
+        out[~np.isfinite(out)] = 0.0
+        corr = np.linalg.norm(out - tau, axis=-1) / self.tau_max
+        return FilterResult(out, active, corr, infeasible)
+
+    def _numba(self, q, qd, tau, tb):
+        E, n, _ = q.shape
+        if self._theta is None or self._theta.shape[0] != n:
+            self._theta = np.ascontiguousarray(self.model.params(n), dtype=np.float64)
+        out = np.empty_like(q)
+        active = np.empty((E, n), dtype=bool)
+        infeasible = np.empty((E, n), dtype=bool)
+        kernel = _fs.filter_parallel if _fast.threaded(E, n) else _fs.filter_serial
+        kernel(
+            np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(tau),
+            np.ascontiguousarray(tb), self._theta, self.dt / self.substeps, self.substeps,
+            self.R * self.R, self.r_s, self.A, self.dt, self.p.v_max, self.reach, self.p.iters,
+            out, active, infeasible,
+        )  # fmt: skip
+        return out, active, infeasible
+
+    # -- numpy reference path (any model)
+    def certify(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, cons=None) -> np.ndarray:
+        """``(E, n)``: agent i's held torque ``tau_i`` is certified (docs/safety.md, (C1)–(C4)),
+        simulated with the env's RK4 substeps of the model (numpy)."""
+        nv, b, mask = self._constraints(q, qd) if cons is None else cons
+        h = self.dt / self.substeps
+        holder = types.SimpleNamespace(_fast=None, model=self.model)  # sim.Core's RK4, numpy
+        x, v = q, qd
+        ok = np.ones(q.shape[:-1], dtype=bool)
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(self.substeps):
+                x, v = sim.Core.rk4_hold(holder, x, v, tau, h)
+                proj = np.einsum("...ijm,...im->...ij", nv, x)
+                ok &= ~(mask & ~(proj >= b)).any(-1)
+                ok &= np.linalg.norm(x - q, axis=-1) <= self.reach
+            sp = np.linalg.norm(v, axis=-1)
+            ok &= sp <= self.p.v_max
+            proj = np.einsum("...ijm,...im->...ij", nv, x) - self.rho(sp)[..., None]
+            ok &= ~(mask & ~(proj >= b)).any(-1)
+        return ok
+
+    def _numpy(self, q, qd, tau, tb):
+        cons = self._constraints(q, qd)
+        ok_p = self.certify(q, qd, tau, cons)
+        ok_b = self.certify(q, qd, tb, cons)
+        lo = np.zeros(q.shape[:-1])
+        hi = np.ones(q.shape[:-1])
+        todo = ~ok_p & ok_b
+        if todo.any():
+            for _ in range(self.p.iters):
+                mid = 0.5 * (lo + hi)
+                ok = self.certify(q, qd, tau + mid[..., None] * (tb - tau), cons)
+                hi = np.where(ok, mid, hi)
+                lo = np.where(ok, lo, mid)
+        lam = np.where(ok_p, 0.0, hi)  # infeasible: lam = 1, the backup
+        out = tau + lam[..., None] * (tb - tau)
+        out = np.where(ok_p[..., None], tau, out)
+        out = np.where(np.isfinite(out), np.clip(out, -self.tau_max, self.tau_max), 0.0)
+        return out, ~ok_p, ~ok_p & ~ok_b
+
+    def braking_lemma_slack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Lemma B's slack ``ρ(v) − max(max_k ‖p_k − q‖, ‖p_K − q‖ + ρ(v_K))`` and
+        ``v_max − ‖v_K‖`` (the smaller of the two) of the braking backup held for one period,
+        per agent ``(E, n)`` (numpy; ``≥ 0`` where the lemma holds)."""
+        q, qd = _as3(q, "q"), _as3(qd, "qd")
+        tb = self.backup(q, qd)
+        h = self.dt / self.substeps
+        holder = types.SimpleNamespace(_fast=None, model=self.model)
+        x, v = q, qd
+        far = np.zeros(q.shape[:-1])
+        for _ in range(self.substeps):
+            x, v = sim.Core.rk4_hold(holder, x, v, tb, h)
+            far = np.maximum(far, np.linalg.norm(x - q, axis=-1))
+        sp = np.linalg.norm(v, axis=-1)
+        end = np.linalg.norm(x - q, axis=-1) + self.rho(sp)
+        rho0 = self.rho(np.linalg.norm(qd, axis=-1))
+        return np.minimum(rho0 - np.maximum(far, end), self.p.v_max - sp)
+
+    def constants(self) -> dict[str, float]:
+        """The constants of docs/safety.md for this configuration."""
+        return {
+            "tau_max": self.tau_max, "dt": self.dt, "substeps": self.substeps, "R": self.R,
+            "r": self.r, "r_s": self.r_s, "v_max": self.p.v_max, "A_box(v_max)": self.a_box,
+            "A": self.A, "A_brake": self.A_brake, "rho(v_max)": self.rho_max, "reach": self.reach,
+        }  # fmt: skip
+
+
+def _as3(a: Any, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 3:
+        raise ValueError(f"{name} must have shape (E, n, m), got {arr.shape}")
+    return arr
 
 
 def make_safety_filter(
@@ -30,10 +347,20 @@ def make_safety_filter(
     substeps: int,
     R: float | None,
     r: float | None,
-) -> Any:
+) -> SafetyFilter | None:
+    """The ``safety_filter=`` option: ``False``/``None`` → ``None``; ``True`` → defaults; a dict →
+    :class:`SafetyParams` (``ValueError`` naming ``safety_filter.<key>`` otherwise)."""
     if option is False or option is None:
         return None
-    raise ValueError("safety_filter is not implemented yet")
+    p = _parse(option)
+    if R is None or r is None:
+        raise ValueError(
+            "safety_filter needs a safety radius and a sensing radius: the scenario has "
+            f"R={R}, r={r}; set sensing_radius and safety_radius"
+        )
+    if not R > r > 0:
+        raise ValueError(f"safety_filter needs R > r > 0, got R={R}, r={r}")
+    return SafetyFilter(p, model=model, tau_max=tau_max, dt=dt, substeps=substeps, R=R, r=r)
 
 
-__all__ = ["FilterResult", "make_safety_filter"]
+__all__ = ["FilterResult", "SafetyFilter", "SafetyParams", "box_deceleration", "make_safety_filter"]

@@ -1,0 +1,275 @@
+"""Benchmark-sized evaluation of the safety filter (issue 13; docs/safety.md): the README tables.
+
+For each collision scenario (randomized starts, seeds 0..episodes-1) and each configuration
+(env defaults: dt 0.05, 5 substeps, τ_max 20; the collision training config: dt 0.02,
+2 substeps, τ_max 50, q0_range 6), it runs the zero, random, ramming and control3 proposals
+through the filter, and control3 unfiltered for contrast, stepping ``BatchCore`` with the
+env's own integrator and swept collision detection. Also Lemma B on a grid and the filter's
+cost per step for E = 1, 64, 1024.
+
+    python benchmarks/safety_eval.py                       # 200 episodes, 20 s each
+    python benchmarks/safety_eval.py --episodes 20 --seconds 5 --out /tmp/s   # quick
+
+Writes ``results.json`` and ``tables.md`` to ``--out`` (default ``docs/results/safety``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from setagg_env import safety
+from setagg_env.batch import BatchCore
+
+SCENARIOS = ("collision-star", "collision-complete", "collision-switching")
+CONFIGS: dict[str, dict[str, Any]] = {
+    "defaults": {"dt": 0.05, "substeps": 5, "tau_max": 20.0, "randomize": True},
+    "training": {"dt": 0.02, "substeps": 2, "tau_max": 50.0, "randomize": {"q0_range": 6.0}},
+}
+
+
+def make_filter(b: BatchCore, option: Any = True) -> safety.SafetyFilter:
+    """The filter for a core's configuration (what the env option builds)."""
+    return safety.make_safety_filter(
+        option, model=b.model, tau_max=b.tau_max, dt=b.dt, substeps=b.substeps, R=b.R, r=b.r
+    )
+
+
+def ram(b: BatchCore) -> np.ndarray:
+    """Each agent pushed toward its nearest neighbour at full torque (max-norm τ_max)."""
+    dq = b.q[:, None, :, :] - b.q[:, :, None, :]  # [e, i, j] = q_j - q_i
+    d = np.linalg.norm(dq, axis=-1)
+    d[:, np.arange(b.n), np.arange(b.n)] = np.inf
+    j = d.argmin(-1)
+    u = np.take_along_axis(dq, j[..., None, None], axis=2)[:, :, 0, :]
+    return b.tau_max * u / np.abs(u).max(-1, keepdims=True).clip(1e-12)
+
+
+def law(b: BatchCore) -> np.ndarray:
+    """control3's torque (the expert), clipped to the box."""
+    tau = b.law(b.q, b.qd, b.offset(b.q), b.adjacency(), b.model)
+    return np.clip(np.nan_to_num(tau, nan=0.0), -b.tau_max, b.tau_max)
+
+
+def proposer(name: str, rng: np.random.Generator) -> Callable[[BatchCore], np.ndarray]:
+    if name == "zero":
+        return lambda b: np.zeros_like(b.q)
+    if name == "random":
+        return lambda b: rng.uniform(-b.tau_max, b.tau_max, b.q.shape)
+    if name == "ram":
+        return ram
+    if name == "control3":
+        return law
+    raise ValueError(f"unknown proposer {name!r}")
+
+
+def rollout(
+    scenario: str,
+    config: dict[str, Any],
+    seeds: list[int],
+    steps: int,
+    policy: str,
+    filtered: bool,
+    option: Any = True,
+) -> dict[str, Any]:
+    """Run ``len(seeds)`` episodes of ``steps`` control periods in one batch; per-episode metrics
+    (collided agent-steps, closest swept pair, final max ‖q_i‖_X0, time to ε, energy Σ‖τ‖²dt)
+    and filter counters."""
+    b = BatchCore(num_envs=len(seeds), scenario=scenario, **config)
+    b.reset(seeds=list(seeds))
+    filt = make_filter(b, option) if filtered else None
+    rng = np.random.default_rng(12345)
+    prop = proposer(policy, rng)
+    E, n = b.num_envs, b.n
+    collided = np.zeros(E, dtype=np.int64)
+    closest = np.full(E, np.inf)
+    energy = np.zeros(E)
+    t_eps = np.full(E, np.nan)
+    active = infeasible = 0
+    max_corr = 0.0
+    admissible0 = bool(filt.admissible(b.q, b.qd).all()) if filt is not None else None
+    t_filter = 0.0
+    for k in range(steps):
+        tau = prop(b)
+        if filt is not None:
+            t0 = time.perf_counter()
+            res = filt(b.q, b.qd, tau)
+            t_filter += time.perf_counter() - t0
+            tau = res.tau
+            active += int(res.active.sum())
+            infeasible += int(res.infeasible.sum())
+            max_corr = max(max_corr, float(res.correction.max()))
+        energy += (tau**2).sum((-1, -2)) * b.dt
+        _, _, term, _, info = b.step(tau / b.tau_max)
+        collided += info["collided"].sum(-1)
+        closest = np.minimum(closest, info["swept_min_pair_dist"].min(-1))
+        reached = info["dist_to_x0"].max(-1) <= b.eps
+        t_eps = np.where(np.isnan(t_eps) & reached, (k + 1) * b.dt, t_eps)
+        if term.any():
+            break
+    d_final = b.dist_to_x0(b.q).max(-1)
+    return {
+        "scenario": scenario, "policy": policy, "filtered": filtered, "episodes": E,
+        "steps": steps, "dt": b.dt, "tau_max": b.tau_max,
+        "episodes_with_collision": int((collided > 0).sum()),
+        "collided_agent_steps": int(collided.sum()),
+        "closest_swept_pair": float(closest.min()),
+        "final_max_dist_x0_median": float(np.median(d_final)),
+        "time_to_eps_median": float(np.nanmedian(t_eps)) if np.isfinite(t_eps).any() else None,
+        "reached_eps": int(np.isfinite(t_eps).sum()),
+        "energy_median": float(np.median(energy)),
+        "filter_active_frac": active / (E * n * steps) if filtered else None,
+        "infeasible_agent_steps": infeasible if filtered else None,
+        "max_correction": max_corr if filtered else None,
+        "admissible_at_reset": admissible0,
+        "filter_s_per_step": t_filter / steps if filtered else None,
+        "final_max_speed": float(np.linalg.norm(b.qd, axis=-1).max()),
+    }  # fmt: skip
+
+
+def lemma_grid(config: dict[str, Any]) -> dict[str, float]:
+    """Lemma B on a grid of (q_y, speed, direction): its smallest slack (≥ 0: holds there)."""
+    b = BatchCore(num_envs=1, scenario="collision-star", **config)
+    f = make_filter(b)
+    qy = np.linspace(0, 2 * np.pi, 181)[:-1]
+    sp = np.concatenate([np.geomspace(1e-6, 0.01, 10), np.linspace(0.01, f.p.v_max, 120)])
+    ang = np.linspace(0, 2 * np.pi, 73)[:-1]
+    Q, S, T = np.meshgrid(qy, sp, ang, indexing="ij")
+    q = np.stack([np.zeros(Q.size), Q.ravel()], -1)[None]
+    v = np.stack([S.ravel() * np.cos(T.ravel()), S.ravel() * np.sin(T.ravel())], -1)[None]
+    sl = f.braking_lemma_slack(q, v)[0]
+    rel = sl / f.rho(S.ravel())
+    return {
+        **f.constants(), "lemma_grid_points": int(sl.size), "lemma_min_slack": float(sl.min()),
+        "lemma_min_relative_slack": float(rel.min()), "lemma_violations": int((sl < 0).sum()),
+    }  # fmt: skip
+
+
+def timing(E: int, reps: int) -> dict[str, Any]:
+    """Seconds per env step (env defaults, collision-star, random proposals) without and with
+    the filter; the median of ``reps`` timed steps after a warm-up."""
+    b = BatchCore(num_envs=E, scenario="collision-star", randomize=True)
+    b.reset(seeds=list(range(E)))
+    f = make_filter(b)
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, (reps + 3,) + b.q.shape)
+    for k in range(3):
+        b.step(a[k])
+        f(b.q, b.qd, b.tau_max * a[k])
+    t_step, t_filt = [], []
+    for k in range(3, reps + 3):
+        tau = b.tau_max * a[k]
+        t0 = time.perf_counter()
+        res = f(b.q, b.qd, tau)
+        t1 = time.perf_counter()
+        b.step(res.tau / b.tau_max)
+        t2 = time.perf_counter()
+        t_filt.append(t1 - t0)
+        t_step.append(t2 - t1)
+    s, fl = float(np.median(t_step)), float(np.median(t_filt))
+    return {"E": E, "step_s": s, "filter_s": fl, "factor": (s + fl) / s}
+
+
+def _fmt(x: Any) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, float):
+        return f"{x:.3g}"
+    return str(x)
+
+
+def tables(res: dict[str, Any]) -> str:
+    out = []
+    for cname, rows in res["episodes"].items():
+        c = CONFIGS[cname]
+        out.append(
+            f"\n### {cname}: dt {c['dt']}, substeps {c['substeps']}, τ_max {c['tau_max']}, "
+            f"randomize {c['randomize']}\n"
+        )
+        out.append(
+            "| scenario | proposal | filter | episodes with a collision | collided agent-steps "
+            "| closest swept pair | final max ‖q‖_X0 (median) | time to ε (median, reached) "
+            "| energy Σ‖τ‖²dt (median) | filter active | infeasible agent-steps |"
+        )
+        out.append("|" + "---|" * 11)
+        for r in rows:
+            tte = "–" if r["time_to_eps_median"] is None else f"{r['time_to_eps_median']:.3g} s"
+            out.append(
+                f"| {r['scenario']} | {r['policy']} | {'on' if r['filtered'] else 'off'} "
+                f"| {r['episodes_with_collision']}/{r['episodes']} | {r['collided_agent_steps']} "
+                f"| {r['closest_swept_pair']:.4f} | {r['final_max_dist_x0_median']:.3g} "
+                f"| {tte} ({r['reached_eps']}/{r['episodes']}) | {r['energy_median']:.4g} "
+                f"| {_fmt(r['filter_active_frac'])} | {_fmt(r['infeasible_agent_steps'])} |"
+            )
+    out.append("\n### Lemma B on a grid and the constants\n")
+    out.append("| config | " + " | ".join(res["lemma"]["defaults"]) + " |")
+    out.append("|" + "---|" * (1 + len(res["lemma"]["defaults"])))
+    for cname, lm in res["lemma"].items():
+        out.append(f"| {cname} | " + " | ".join(_fmt(v) for v in lm.values()) + " |")
+    if res.get("timing"):
+        out.append("\n### Cost per env step (collision-star, random proposals, this machine)\n")
+        out.append("| E | env step (s) | filter (s) | filtered / unfiltered |")
+        out.append("|---|---|---|---|")
+        for t in res["timing"]:
+            out.append(
+                f"| {t['E']} | {t['step_s']:.3g} | {t['filter_s']:.3g} | {t['factor']:.2f}× |"
+            )
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--seconds", type=float, default=20.0, help="episode length (simulated)")
+    ap.add_argument("--configs", nargs="*", default=list(CONFIGS))
+    ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
+    ap.add_argument("--policies", nargs="*", default=["zero", "random", "ram", "control3"])
+    ap.add_argument("--no-timing", action="store_true")
+    ap.add_argument("--timing-reps", type=int, default=20)
+    ap.add_argument("--out", default="docs/results/safety")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res: dict[str, Any] = {"args": vars(a), "episodes": {}, "lemma": {}, "timing": []}
+    t_all = time.perf_counter()
+    for cname in a.configs:
+        c = CONFIGS[cname]
+        res["lemma"][cname] = lemma_grid(c)
+        print(f"[lemma] {cname}: {res['lemma'][cname]}", flush=True)
+        steps = int(round(a.seconds / c["dt"]))
+        rows = res["episodes"][cname] = []
+        for sc in a.scenarios:
+            runs = [(p, True) for p in a.policies] + [("control3", False)]
+            for pol, filt in runs:
+                t0 = time.perf_counter()
+                r = rollout(sc, c, list(range(a.episodes)), steps, pol, filt)
+                r["wall_s"] = time.perf_counter() - t0
+                rows.append(r)
+                print(
+                    f"[{cname}] {sc} {pol} filter={'on' if filt else 'off'}: "
+                    f"{r['episodes_with_collision']}/{r['episodes']} episodes collided, closest "
+                    f"{r['closest_swept_pair']:.4f}, final max d0 {r['final_max_dist_x0_median']:.3g}"
+                    f", infeasible {r['infeasible_agent_steps']}, {r['wall_s']:.1f} s",
+                    flush=True,
+                )
+                (out / "results.json").write_text(json.dumps(res, indent=1))
+    if not a.no_timing:
+        for E in (1, 64, 1024):
+            res["timing"].append(timing(E, a.timing_reps))
+            print(f"[timing] {res['timing'][-1]}", flush=True)
+    res["wall_s"] = time.perf_counter() - t_all
+    (out / "results.json").write_text(json.dumps(res, indent=1))
+    (out / "tables.md").write_text(tables(res))
+    print(tables(res))
+    print(f"total {res['wall_s']:.0f} s", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
