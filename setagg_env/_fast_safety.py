@@ -47,8 +47,10 @@ def _certified(x0, y0, vx0, vy0, tx, ty, th, h, K, nx, ny, b, cnt, reach, vmax, 
     return True
 
 
-def _filter_py(q, qd, tau, tb, theta, h, K, R2, rs, A, dt, vmax, reach, iters, out, active, infeas):
+def _filter_py(q, qd, tau, anchors, minv, theta, h, K, R2, rs, A, dt, vmax, reach, iters, out,
+               active, infeas):  # fmt: skip
     E, n, _ = q.shape
+    na = anchors.shape[2]
     for e in numba.prange(E):
         nx = np.empty(n)
         ny = np.empty(n)
@@ -85,26 +87,37 @@ def _filter_py(q, qd, tau, tb, theta, h, K, R2, rs, A, dt, vmax, reach, iters, o
                 active[e, i] = False
                 infeas[e, i] = False
                 continue
-            bx, by = tb[e, i, 0], tb[e, i, 1]
             active[e, i] = True
-            if not _certified(xi, yi, vx, vy, bx, by, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt):
-                infeas[e, i] = True
-                out[e, i, 0] = bx
-                out[e, i, 1] = by
-                continue
-            infeas[e, i] = False
-            lo = 0.0
-            hi = 1.0
-            for _ in range(iters):  # bisection on the segment proposal -> backup
-                mid = 0.5 * (lo + hi)
-                cx = px + mid * (bx - px)
-                cy = py + mid * (by - py)
-                if _certified(xi, yi, vx, vy, cx, cy, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt):
-                    hi = mid
-                else:
-                    lo = mid
-            out[e, i, 0] = px + hi * (bx - px)
-            out[e, i, 1] = py + hi * (by - py)
+            best = np.inf
+            ox = anchors[e, i, na - 1, 0]  # the backup, if nothing certifies
+            oy = anchors[e, i, na - 1, 1]
+            m00, m01, m11 = minv[e, i, 0], minv[e, i, 1], minv[e, i, 2]
+            for k in range(na):  # bisection on each segment proposal -> certified anchor
+                bx, by = anchors[e, i, k, 0], anchors[e, i, k, 1]
+                if not _certified(xi, yi, vx, vy, bx, by, th, h, K, nx, ny, b, cnt, reach, vmax,
+                                  A, dt):  # fmt: skip
+                    continue
+                lo = 0.0
+                hi = 1.0
+                for _ in range(iters):
+                    mid = 0.5 * (lo + hi)
+                    cx = px + mid * (bx - px)
+                    cy = py + mid * (by - py)
+                    if _certified(xi, yi, vx, vy, cx, cy, th, h, K, nx, ny, b, cnt, reach, vmax,
+                                  A, dt):  # fmt: skip
+                        hi = mid
+                    else:
+                        lo = mid
+                ex = hi * (bx - px)
+                ey = hi * (by - py)
+                dist = m00 * ex * ex + 2.0 * m01 * ex * ey + m11 * ey * ey  # ‖Δτ‖²_{M⁻¹}
+                if dist < best:
+                    best = dist
+                    ox = px + ex
+                    oy = py + ey
+            infeas[e, i] = best == np.inf
+            out[e, i, 0] = ox
+            out[e, i, 1] = oy
 
 
 filter_parallel = numba.njit(parallel=True, **_opts)(_filter_py)

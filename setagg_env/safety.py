@@ -238,17 +238,33 @@ class SafetyFilter:
             raise ValueError(
                 f"q, qd, tau must have one shape (E, n, m), got {q.shape}, {qd.shape}, {tau.shape}"
             )
-        tb = self.backup(q, qd)
+        anchors = self.anchors(q, qd, tau)
+        minv = np.linalg.inv(self.model.M(q))  # the metric ‖Δτ‖_{M⁻¹} (Gauss's principle)
         if self.numba and q.shape[-1] == 2:
-            out, active, infeasible = self._numba(q, qd, tau, tb)
+            out, active, infeasible = self._numba(q, qd, tau, anchors, minv)
         else:
-            out, active, infeasible = self._numpy(q, qd, tau, tb)
+            out, active, infeasible = self._numpy(q, qd, tau, anchors, minv)
         out = np.clip(out, -self.tau_max, self.tau_max)  # round-off of the segment, never NaN
         out[~np.isfinite(out)] = 0.0
         corr = np.linalg.norm(out - tau, axis=-1) / self.tau_max
         return FilterResult(out, active, corr, infeasible)
 
-    def _numba(self, q, qd, tau, tb):
+    def anchors(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``(E, n, 2, m)``: the segment ends searched from the proposal, in order: the
+        speed-capped proposal (its acceleration rescaled so that ``‖q̇ + α dt‖ ≤ 0.9 v_max``) and
+        the braking backup :meth:`backup` (last: applied when nothing certifies)."""
+        tb = self.backup(q, qd)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            alpha = self.model.accel(q, qd, tau)
+            v_end = qd + alpha * self.dt
+            sp = np.linalg.norm(v_end, axis=-1, keepdims=True)
+            cap = 0.9 * self.p.v_max
+            v_t = np.where(sp > cap, v_end * (cap / np.where(sp > cap, sp, 1.0)), v_end)
+            ts = self.model.Mv(q, (v_t - qd) / self.dt) + self.model.Cqd(q, qd)
+        ts = np.clip(np.where(np.isfinite(ts), ts, tb), -self.tau_max, self.tau_max)
+        return np.stack([ts, tb], axis=-2)
+
+    def _numba(self, q, qd, tau, anchors, minv):
         E, n, _ = q.shape
         if self._theta is None or self._theta.shape[0] != n:
             self._theta = np.ascontiguousarray(self.model.params(n), dtype=np.float64)
@@ -256,9 +272,10 @@ class SafetyFilter:
         active = np.empty((E, n), dtype=bool)
         infeasible = np.empty((E, n), dtype=bool)
         kernel = _fs.filter_parallel if _fast.threaded(E, n) else _fs.filter_serial
+        mv = np.stack([minv[..., 0, 0], minv[..., 0, 1], minv[..., 1, 1]], axis=-1)
         kernel(
             np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(tau),
-            np.ascontiguousarray(tb), self._theta, self.dt / self.substeps, self.substeps,
+            np.ascontiguousarray(anchors), mv, self._theta, self.dt / self.substeps, self.substeps,
             self.R * self.R, self.r_s, self.A, self.dt, self.p.v_max, self.reach, self.p.iters,
             out, active, infeasible,
         )  # fmt: skip
@@ -285,24 +302,30 @@ class SafetyFilter:
             ok &= ~(mask & ~(proj >= b)).any(-1)
         return ok
 
-    def _numpy(self, q, qd, tau, tb):
+    def _numpy(self, q, qd, tau, anchors, minv):
         cons = self._constraints(q, qd)
         ok_p = self.certify(q, qd, tau, cons)
-        ok_b = self.certify(q, qd, tb, cons)
-        lo = np.zeros(q.shape[:-1])
-        hi = np.ones(q.shape[:-1])
-        todo = ~ok_p & ok_b
-        if todo.any():
-            for _ in range(self.p.iters):
+        out = anchors[..., -1, :].copy()  # the backup where nothing certifies
+        best = np.full(q.shape[:-1], np.inf)
+        for k in range(anchors.shape[-2]):
+            ta = anchors[..., k, :]
+            ok_a = self.certify(q, qd, ta, cons) & ~ok_p
+            if not ok_a.any():
+                continue
+            lo = np.zeros(q.shape[:-1])
+            hi = np.ones(q.shape[:-1])
+            for _ in range(self.p.iters):  # bisection on the segment proposal -> anchor
                 mid = 0.5 * (lo + hi)
-                ok = self.certify(q, qd, tau + mid[..., None] * (tb - tau), cons)
+                ok = self.certify(q, qd, tau + mid[..., None] * (ta - tau), cons)
                 hi = np.where(ok, mid, hi)
                 lo = np.where(ok, lo, mid)
-        lam = np.where(ok_p, 0.0, hi)  # infeasible: lam = 1, the backup
-        out = tau + lam[..., None] * (tb - tau)
+            step = hi[..., None] * (ta - tau)
+            dist = np.einsum("...i,...ij,...j->...", step, minv, step)
+            take = ok_a & (dist < best)
+            best = np.where(take, dist, best)
+            out = np.where(take[..., None], tau + step, out)
         out = np.where(ok_p[..., None], tau, out)
-        out = np.where(np.isfinite(out), np.clip(out, -self.tau_max, self.tau_max), 0.0)
-        return out, ~ok_p, ~ok_p & ~ok_b
+        return out, ~ok_p, ~ok_p & ~np.isfinite(best)
 
     def braking_lemma_slack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Lemma B's slack ``ρ(v) − max(max_k ‖p_k − q‖, ‖p_K − q‖ + ρ(v_K))`` and

@@ -1,0 +1,301 @@
+"""The safety filter (issue 13, docs/safety.md): every guarantee as a seeded test that can fail.
+
+Episodes are stepped with ``BatchCore.step`` (the env's own held-torque RK4 substeps and its
+swept collision detection), applying the filtered torque as the normalized action.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from setagg_env import dynamics as dy
+from setagg_env import safety
+from setagg_env.batch import BatchCore
+
+SCENARIOS = ("collision-star", "collision-complete", "collision-switching")
+
+
+def _filter(b: BatchCore, option=True) -> safety.SafetyFilter:
+    return safety.make_safety_filter(
+        option, model=b.model, tau_max=b.tau_max, dt=b.dt, substeps=b.substeps, R=b.R, r=b.r
+    )
+
+
+def _ram(b: BatchCore) -> np.ndarray:
+    """Full torque toward the nearest neighbour."""
+    dq = b.q[:, None, :, :] - b.q[:, :, None, :]
+    d = np.linalg.norm(dq, axis=-1)
+    d[:, np.arange(b.n), np.arange(b.n)] = np.inf
+    u = np.take_along_axis(dq, d.argmin(-1)[..., None, None], axis=2)[:, :, 0, :]
+    return b.tau_max * u / np.abs(u).max(-1, keepdims=True).clip(1e-12)
+
+
+def _law(b: BatchCore) -> np.ndarray:
+    tau = b.law(b.q, b.qd, b.offset(b.q), b.adjacency(), b.model)
+    return np.clip(np.nan_to_num(tau), -b.tau_max, b.tau_max)
+
+
+def _pull(b: BatchCore) -> np.ndarray:
+    """Every agent pulled at full torque to the centroid (the complete graph's consensus)."""
+    u = b.q.mean(1, keepdims=True) - b.q
+    return b.tau_max * u / np.abs(u).max(-1, keepdims=True).clip(1e-12)
+
+
+def _run(b: BatchCore, propose, steps: int, filtered: bool = True) -> dict:
+    """Step ``b`` for ``steps`` periods; the closest swept pair, collisions, flags."""
+    filt = _filter(b) if filtered else None
+    closest, collided, infeasible, inbox = np.inf, 0, 0, True
+    for _ in range(steps):
+        tau = propose(b)
+        if filt is not None:
+            res = filt(b.q, b.qd, tau)
+            assert np.isfinite(res.tau).all()
+            inbox &= bool((np.abs(res.tau) <= b.tau_max).all())
+            infeasible += int(res.infeasible.sum())
+            tau = res.tau
+        _, _, _, _, info = b.step(tau / b.tau_max)
+        closest = min(closest, float(info["swept_min_pair_dist"].min()))
+        collided += int(info["collided"].sum())
+    return {"closest": closest, "collided": collided, "infeasible": infeasible, "inbox": inbox}
+
+
+def _rng_policy(seed: int):
+    rng = np.random.default_rng(seed)
+    return lambda b: rng.uniform(-b.tau_max, b.tau_max, b.q.shape)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("policy", ["zero", "random", "ram", "control3"])
+def test_randomized_episodes_never_collide(scenario: str, policy: str) -> None:
+    b = BatchCore(num_envs=4, scenario=scenario, randomize=True)
+    b.reset(seeds=[11, 12, 13, 14])
+    assert _filter(b).admissible(b.q, b.qd).all()
+    propose = {
+        "zero": lambda b: np.zeros_like(b.q),
+        "random": _rng_policy(0),
+        "ram": _ram,
+        "control3": _law,
+    }[policy]
+    out = _run(b, propose, 120)
+    assert out["collided"] == 0 and out["closest"] >= b.r, out
+    assert out["infeasible"] == 0 and out["inbox"], out
+
+
+def test_unfiltered_expert_collides_in_the_same_setting() -> None:
+    """The check above can fail: without the filter control3 collides on these starts."""
+    b = BatchCore(num_envs=4, scenario="collision-complete", randomize=True)
+    b.reset(seeds=[11, 12, 13, 14])
+    out = _run(b, _law, 120, filtered=False)
+    assert out["collided"] > 0 and out["closest"] < b.r
+
+
+def test_training_config_ramming() -> None:
+    b = BatchCore(
+        num_envs=3, scenario="collision-complete", randomize={"q0_range": 6.0}, dt=0.02,
+        substeps=2, tau_max=50.0,
+    )  # fmt: skip
+    b.reset(seeds=[1, 2, 3])
+    out = _run(b, _ram, 200)
+    assert out["collided"] == 0 and out["closest"] >= b.r and out["infeasible"] == 0, out
+
+
+def _pair_state(b: BatchCore, f: safety.SafetyFilter, v: float, extra: float) -> None:
+    """Agents 0 and 1 head-on along the first axis at speed ``v`` each, at the admissible
+    boundary (gap ``r_s + 2ρ(v)``) plus ``extra``; the others parked far away at rest."""
+    d = f.r_s + 2 * f.rho(v) + extra
+    q = np.zeros((b.num_envs, b.n, 2))
+    q[:, 2:, 0] = 50.0 + 3.0 * np.arange(b.n - 2)
+    q[:, 0, 0], q[:, 1, 0] = -d / 2, d / 2
+    q[:, 0, 1] = q[:, 1, 1] = np.linspace(0, 3, b.num_envs)  # several arm configurations
+    qd = np.zeros_like(q)
+    qd[:, 0, 0], qd[:, 1, 0] = v, -v
+    b.q, b.qd = q, qd
+
+
+@pytest.mark.parametrize("direction", [0.0, 0.7, 1.9])
+def test_head_on_at_top_speed_from_the_admissible_boundary(direction: float) -> None:
+    b = BatchCore(num_envs=4, scenario="collision-complete", randomize=True)
+    b.reset(seeds=[0, 1, 2, 3])
+    f = _filter(b)
+    _pair_state(b, f, f.p.v_max, 1e-6)
+    rot = np.array(
+        [[np.cos(direction), -np.sin(direction)], [np.sin(direction), np.cos(direction)]]
+    )
+    b.q[:, :2] = b.q[:, :2] @ rot.T
+    b.qd[:, :2] = b.qd[:, :2] @ rot.T
+    assert f.admissible(b.q, b.qd).all()
+    out = _run(b, _ram, 60)
+    assert out["collided"] == 0 and out["closest"] >= b.r and out["infeasible"] == 0, out
+
+
+def test_sixteen_agents_pulled_to_one_point() -> None:
+    b = BatchCore(num_envs=3, scenario="collision-complete", randomize={"q0_range": 2.5})
+    b.reset(seeds=[5, 6, 7])
+    assert _filter(b).admissible(b.q, b.qd).all()
+    out = _run(b, _pull, 200)
+    assert out["collided"] == 0 and out["closest"] >= b.r and out["infeasible"] == 0, out
+    # they did get packed (the test exercises the constraint, not an idle filter)
+    assert out["closest"] < 0.25
+
+
+def test_minimum_separation_with_inward_speeds() -> None:
+    """A ring of 16 agents at the admissible boundary, every agent moving to the centre."""
+    b = BatchCore(num_envs=2, scenario="collision-complete", randomize=True)
+    b.reset(seeds=[0, 1])
+    f = _filter(b)
+    v = 0.8 * f.p.v_max
+    ang = 2 * np.pi * np.arange(b.n) / b.n
+    chord = 2 * np.sin(np.pi / b.n)  # neighbour distance on the unit circle
+    rad = (f.r_s + 2 * f.rho(v)) / chord + 1e-6
+    u = np.stack([np.cos(ang), np.sin(ang)], -1)
+    b.q = np.broadcast_to(rad * u + np.array([0.0, 1.0]), b.q.shape).copy()
+    b.qd = np.broadcast_to(-v * u, b.q.shape).copy()
+    assert f.admissible(b.q, b.qd).all()
+    out = _run(b, _pull, 80)
+    assert out["collided"] == 0 and out["closest"] >= b.r and out["infeasible"] == 0, out
+
+
+def test_one_period_keeps_the_admissible_set() -> None:
+    """The induction step of the theorem: from admissible random states, any proposal's filtered
+    period ends in the admissible set again, with the swept pairs ≥ r_s."""
+    rng = np.random.default_rng(3)
+    b = BatchCore(num_envs=64, scenario="collision-complete", randomize={"q0_range": 2.0})
+    b.reset(seeds=list(range(64)))
+    f = _filter(b)
+    b.qd = rng.uniform(-1, 1, b.q.shape) * 0.3
+    ok = f.admissible(b.q, b.qd).all(-1)
+    assert ok.sum() > 10
+    for _ in range(5):
+        res = f(b.q, b.qd, rng.uniform(-b.tau_max, b.tau_max, b.q.shape))
+        _, _, _, _, info = b.step(res.tau / b.tau_max)
+        assert (info["swept_min_pair_dist"][ok] >= f.r_s - 1e-9).all()
+        assert not res.infeasible[ok].any()
+        assert f.admissible(b.q, b.qd)[ok].all()
+
+
+def test_infeasible_state_gives_finite_backup_and_flag() -> None:
+    b = BatchCore(num_envs=2, scenario="collision-complete", randomize=True)
+    b.reset(seeds=[0, 1])
+    f = _filter(b)
+    _pair_state(b, f, f.p.v_max, 0.02 - 2 * f.rho(f.p.v_max))  # 0.02 beyond r_s, at v_max
+    b.qd[1, 2] = [80.0, -60.0]  # far too fast
+    assert not f.admissible(b.q, b.qd)[:, :2].any()
+    tau = np.full(b.q.shape, b.tau_max)
+    res = f(b.q, b.qd, tau)
+    assert res.infeasible[:, :2].all() and res.infeasible[1, 2]
+    assert np.isfinite(res.tau).all() and (np.abs(res.tau) <= b.tau_max).all()
+    assert res.active[res.infeasible].all()
+    assert np.allclose(res.tau[res.infeasible], f.backup(b.q, b.qd)[res.infeasible])
+    assert np.isfinite(res.correction).all()
+
+
+def test_certified_proposal_passes_unchanged() -> None:
+    b = BatchCore(num_envs=2, scenario="collision-star", randomize=True)
+    b.reset(seeds=[0, 1])
+    f = _filter(b)
+    res = f(b.q, b.qd, np.zeros_like(b.q))
+    assert not res.active.any() and (res.correction == 0).all()
+    assert (res.tau == 0).all() and not res.infeasible.any()
+
+
+def test_decentralized_agents_outside_R_do_not_matter() -> None:
+    b = BatchCore(num_envs=4, scenario="collision-complete", randomize={"q0_range": 6.0})
+    b.reset(seeds=[0, 1, 2, 3])
+    f = _filter(b)
+    rng = np.random.default_rng(0)
+    qd = rng.uniform(-1, 1, b.q.shape)
+    tau = rng.uniform(-b.tau_max, b.tau_max, b.q.shape)
+    base = f(b.q, qd, tau)
+    k = 5
+    q2, qd2 = b.q.copy(), qd.copy()
+    q2[:, k] += rng.uniform(-0.5, 0.5, (4, 2))
+    qd2[:, k] = rng.uniform(-1, 1, (4, 2))
+    moved = f(q2, qd2, tau)
+    far = (np.linalg.norm(b.q - b.q[:, k : k + 1], axis=-1) >= f.R) & (
+        np.linalg.norm(b.q - q2[:, k : k + 1], axis=-1) >= f.R
+    )
+    assert far.sum() > 20
+    assert (moved.tau[far] == base.tau[far]).all()
+    assert (moved.active[far] == base.active[far]).all()
+    near = ~far
+    near[:, k] = False
+    assert (moved.tau[near] != base.tau[near]).any()  # the moved agent does matter nearby
+
+
+def test_numba_and_numpy_paths_agree() -> None:
+    b = BatchCore(num_envs=6, scenario="collision-complete", randomize={"q0_range": 3.0})
+    b.reset(seeds=list(range(6)))
+    f_nb = _filter(b)
+    f_np = _filter(b, {"backend": "numpy"})
+    if not f_nb.numba:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(1)
+    qd = rng.uniform(-2.5, 2.5, b.q.shape)
+    tau = rng.uniform(-b.tau_max, b.tau_max, b.q.shape)
+    r1, r2 = f_nb(b.q, qd, tau), f_np(b.q, qd, tau)
+    assert r1.active.any() and r1.infeasible.any()
+    np.testing.assert_allclose(r1.tau, r2.tau, atol=1e-9)
+    assert (r1.active == r2.active).all() and (r1.infeasible == r2.infeasible).all()
+
+
+def test_per_agent_theta_and_point_mass() -> None:
+    th = np.tile(dy.PAPER_THETA, (16, 1)) * np.linspace(0.8, 1.3, 16)[:, None]
+    model = dy.TwoLinkArm(th)
+    b = BatchCore(num_envs=2, scenario="collision-star", randomize=True)
+    b.reset(seeds=[0, 1])
+    f = safety.make_safety_filter(True, model=model, tau_max=20, dt=0.05, substeps=5, R=2, r=0.2)
+    res = f(b.q, b.qd, np.full(b.q.shape, 20.0))
+    assert res.active.any() and np.isfinite(res.tau).all()
+    assert f.A <= 0.6 * safety.box_deceleration(dy.TwoLinkArm(), 20, 2.0) + 1e-12
+    pm = safety.make_safety_filter(
+        True, model=dy.PointMass(2, 1.0), tau_max=5, dt=0.05, substeps=5, R=2, r=0.2
+    )
+    assert pm.A == pytest.approx(0.6 * 5.0) and not pm.numba
+    q = np.zeros_like(b.q)
+    q[..., 1] = 10.0 * np.arange(b.n)  # far apart: only the speed limit binds
+    qd = np.zeros_like(b.q)
+    qd[..., 0] = 1.95  # at the speed limit, pushed further
+    res = pm(q, qd, np.full(b.q.shape, 5.0))
+    assert np.isfinite(res.tau).all() and res.active.all() and not res.infeasible.any()
+
+
+def test_braking_lemma_on_a_grid() -> None:
+    for tau_max, dt, sub in [(20.0, 0.05, 5), (50.0, 0.02, 2)]:
+        f = safety.make_safety_filter(
+            True, model=dy.TwoLinkArm(), tau_max=tau_max, dt=dt, substeps=sub, R=2.0, r=0.2
+        )
+        qy, sp, ang = np.meshgrid(
+            np.linspace(0, 2 * np.pi, 37), np.linspace(1e-4, f.p.v_max, 25),
+            np.linspace(0, 2 * np.pi, 25), indexing="ij",
+        )  # fmt: skip
+        q = np.stack([np.zeros(qy.size), qy.ravel()], -1)[None]
+        v = np.stack([sp.ravel() * np.cos(ang.ravel()), sp.ravel() * np.sin(ang.ravel())], -1)
+        assert (f.braking_lemma_slack(q, v[None]) > 0).all()
+
+
+def test_option_errors() -> None:
+    kw = {"model": dy.TwoLinkArm(), "tau_max": 20.0, "dt": 0.05, "substeps": 5, "R": 2.0, "r": 0.2}
+    assert safety.make_safety_filter(False, **kw) is None
+    assert safety.make_safety_filter(None, **kw) is None
+    with pytest.raises(ValueError, match=r"safety_filter\.speed.*safety_filter\.v_max"):
+        safety.make_safety_filter({"speed": 1}, **kw)
+    with pytest.raises(ValueError, match=r"safety_filter\.v_max"):
+        safety.make_safety_filter({"v_max": -1.0}, **kw)
+    with pytest.raises(ValueError, match=r"safety_filter\.accel_fraction"):
+        safety.make_safety_filter({"accel_fraction": 1.5}, **kw)
+    with pytest.raises(ValueError, match=r"safety_filter\.iters"):
+        safety.make_safety_filter({"iters": 0}, **kw)
+    with pytest.raises(ValueError, match="sensing_radius and safety_radius"):
+        safety.make_safety_filter(True, **{**kw, "R": None})
+    with pytest.raises(ValueError, match="sensing_radius and safety_radius"):
+        safety.make_safety_filter(True, **{**kw, "r": None})
+    with pytest.raises(ValueError, match=r"too small.*safety_filter\.v_max"):
+        safety.make_safety_filter({"v_max": 6.0}, **{**kw, "R": 0.5})
+    with pytest.raises(ValueError, match=r"safety_filter\.v_max or raise tau_max"):
+        safety.make_safety_filter({"v_max": 12.0}, **{**kw, "R": 50.0})
+    with pytest.raises(ValueError, match="safety_filter must be"):
+        safety.make_safety_filter("yes", **kw)
+    f = safety.make_safety_filter(True, **kw)
+    with pytest.raises(ValueError, match=r"shape \(E, n, m\)"):
+        f(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)))
