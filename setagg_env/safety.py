@@ -328,9 +328,9 @@ class SafetyFilter:
         return out, ~ok_p, ~ok_p & ~np.isfinite(best)
 
     def braking_lemma_slack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Lemma B's slack ``ρ(v) − max(max_k ‖p_k − q‖, ‖p_K − q‖ + ρ(v_K))`` and
-        ``v_max − ‖v_K‖`` (the smaller of the two) of the braking backup held for one period,
-        per agent ``(E, n)`` (numpy; ``≥ 0`` where the lemma holds)."""
+        """Lemma B's slack: the smallest of ``ρ(v) − max(max_k ‖p_k − q‖, ‖p_K − q‖ + ρ(v_K))``,
+        ``v_max − ‖v_K‖`` and ``reach − max_k ‖p_k − q‖`` for the braking backup held for one
+        period, per agent ``(E, n)`` (numpy; ``≥ 0`` where the lemma holds)."""
         q, qd = _as3(q, "q"), _as3(qd, "qd")
         tb = self.backup(q, qd)
         h = self.dt / self.substeps
@@ -343,7 +343,9 @@ class SafetyFilter:
         sp = np.linalg.norm(v, axis=-1)
         end = np.linalg.norm(x - q, axis=-1) + self.rho(sp)
         rho0 = self.rho(np.linalg.norm(qd, axis=-1))
-        return np.minimum(rho0 - np.maximum(far, end), self.p.v_max - sp)
+        return np.minimum(
+            np.minimum(rho0 - np.maximum(far, end), self.p.v_max - sp), self.reach - far
+        )
 
     def constants(self) -> dict[str, float]:
         """The constants of docs/safety.md for this configuration."""
