@@ -55,7 +55,7 @@ class SafetyParams:
     - ``brake_fraction``: the backup brakes at ``brake_fraction·A_box(v_max)`` (≥ A, harder than
       ρ assumes: the slack of Lemma B)
     - ``margin``: added to the safety radius r (absolute, rad): covers integrator round-off
-    - ``iters``: bisection steps on the segment from the proposal to the backup
+    - ``iters``: false-position steps on the segment from the proposal to its anchor
     """
 
     v_max: float = 2.0
@@ -63,7 +63,7 @@ class SafetyParams:
     accel_fraction: float = 0.6
     brake_fraction: float = 0.95
     margin: float = 1e-3
-    iters: int = 10
+    iters: int = 6
     backend: str = "auto"
 
 
@@ -238,12 +238,10 @@ class SafetyFilter:
             raise ValueError(
                 f"q, qd, tau must have one shape (E, n, m), got {q.shape}, {qd.shape}, {tau.shape}"
             )
-        anchors = self.anchors(q, qd, tau)
-        minv = np.linalg.inv(self.model.M(q))  # the metric ‖Δτ‖_{M⁻¹} (Gauss's principle)
+        tau = np.clip(tau, -self.tau_max, self.tau_max)  # the contract's box (a no-op there)
         if self.numba and q.shape[-1] == 2:
-            out, active, infeasible = self._numba(q, qd, tau, anchors, minv)
-        else:
-            out, active, infeasible = self._numpy(q, qd, tau, anchors, minv)
+            return self._numba(q, qd, tau)
+        out, active, infeasible = self._numpy(q, qd, tau, self.anchors(q, qd, tau))
         out = np.clip(out, -self.tau_max, self.tau_max)  # round-off of the segment, never NaN
         out[~np.isfinite(out)] = 0.0
         corr = np.linalg.norm(out - tau, axis=-1) / self.tau_max
@@ -264,68 +262,92 @@ class SafetyFilter:
         ts = np.clip(np.where(np.isfinite(ts), ts, tb), -self.tau_max, self.tau_max)
         return np.stack([ts, tb], axis=-2)
 
-    def _numba(self, q, qd, tau, anchors, minv):
+    def _numba(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> FilterResult:
         E, n, _ = q.shape
         if self._theta is None or self._theta.shape[0] != n:
             self._theta = np.ascontiguousarray(self.model.params(n), dtype=np.float64)
         out = np.empty_like(q)
         active = np.empty((E, n), dtype=bool)
         infeasible = np.empty((E, n), dtype=bool)
+        corr = np.empty((E, n))
         kernel = _fs.filter_parallel if _fast.threaded(E, n) else _fs.filter_serial
-        mv = np.stack([minv[..., 0, 0], minv[..., 0, 1], minv[..., 1, 1]], axis=-1)
         kernel(
             np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(tau),
-            np.ascontiguousarray(anchors), mv, self._theta, self.dt / self.substeps, self.substeps,
-            self.R * self.R, self.r_s, self.A, self.dt, self.p.v_max, self.reach, self.p.iters,
-            out, active, infeasible,
+            self._theta, self.dt / self.substeps, self.substeps, self.R * self.R, self.r_s,
+            self.A, self.A_brake, self.dt, self.p.v_max, self.reach, self.p.iters, self.tau_max,
+            out, active, infeasible, corr,
         )  # fmt: skip
-        return out, active, infeasible
+        return FilterResult(out, active, corr, infeasible)
 
     # -- numpy reference path (any model)
-    def certify(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, cons=None) -> np.ndarray:
-        """``(E, n)``: agent i's held torque ``tau_i`` is certified (docs/safety.md, (C1)–(C4)),
-        simulated with the env's RK4 substeps of the model (numpy)."""
+    def slack(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, cons=None) -> np.ndarray:
+        """``(E, n)``: the certificate's slack (rad) of agent i's held torque ``tau_i``, the
+        smallest margin of (C1)–(C4) (docs/safety.md; the speed margin times ``dt``), simulated
+        with the env's RK4 substeps of the model (numpy); certified iff ``≥ 0``, −inf for NaN."""
         nv, b, mask = self._constraints(q, qd) if cons is None else cons
         h = self.dt / self.substeps
         holder = types.SimpleNamespace(_fast=None, model=self.model)  # sim.Core's RK4, numpy
         x, v = q, qd
-        ok = np.ones(q.shape[:-1], dtype=bool)
+        s = np.full(q.shape[:-1], np.inf)
         with np.errstate(over="ignore", invalid="ignore"):
             for _ in range(self.substeps):
                 x, v = sim.Core.rk4_hold(holder, x, v, tau, h)
-                proj = np.einsum("...ijm,...im->...ij", nv, x)
-                ok &= ~(mask & ~(proj >= b)).any(-1)
-                ok &= np.linalg.norm(x - q, axis=-1) <= self.reach
+                proj = np.einsum("...ijm,...im->...ij", nv, x) - b
+                s = np.minimum(s, np.where(mask, proj, np.inf).min(-1))
+                s = np.minimum(s, self.reach - np.linalg.norm(x - q, axis=-1))
             sp = np.linalg.norm(v, axis=-1)
-            ok &= sp <= self.p.v_max
-            proj = np.einsum("...ijm,...im->...ij", nv, x) - self.rho(sp)[..., None]
-            ok &= ~(mask & ~(proj >= b)).any(-1)
-        return ok
+            s = np.minimum(s, (self.p.v_max - sp) * self.dt)
+            proj = np.einsum("...ijm,...im->...ij", nv, x) - self.rho(sp)[..., None] - b
+            s = np.minimum(s, np.where(mask, proj, np.inf).min(-1))
+        finite = np.isfinite(x).all(-1) & np.isfinite(v).all(-1) & ~np.isnan(s)
+        return np.where(finite, s, -np.inf)
 
-    def _numpy(self, q, qd, tau, anchors, minv):
+    def certify(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, cons=None) -> np.ndarray:
+        """``(E, n)`` bool: agent i's held torque is certified (:meth:`slack` ``≥ 0``)."""
+        return self.slack(q, qd, tau, cons) >= 0.0
+
+    def _numpy(self, q, qd, tau, anchors):
         cons = self._constraints(q, qd)
-        ok_p = self.certify(q, qd, tau, cons)
+        f0 = self.slack(q, qd, tau, cons)
+        ok_p = f0 >= 0.0
         out = anchors[..., -1, :].copy()  # the backup where nothing certifies
-        best = np.full(q.shape[:-1], np.inf)
-        for k in range(anchors.shape[-2]):
+        done = ok_p.copy()
+        for k in range(anchors.shape[-2]):  # the first certified anchor, then the segment
             ta = anchors[..., k, :]
-            ok_a = self.certify(q, qd, ta, cons) & ~ok_p
+            f1 = self.slack(q, qd, ta, cons)
+            ok_a = (f1 >= 0.0) & ~done
             if not ok_a.any():
                 continue
-            lo = np.zeros(q.shape[:-1])
-            hi = np.ones(q.shape[:-1])
-            for _ in range(self.p.iters):  # bisection on the segment proposal -> anchor
-                mid = 0.5 * (lo + hi)
-                ok = self.certify(q, qd, tau + mid[..., None] * (ta - tau), cons)
-                hi = np.where(ok, mid, hi)
-                lo = np.where(ok, lo, mid)
-            step = hi[..., None] * (ta - tau)
-            dist = np.einsum("...i,...ij,...j->...", step, minv, step)
-            take = ok_a & (dist < best)
-            best = np.where(take, dist, best)
-            out = np.where(take[..., None], tau + step, out)
+            hi = self._search(q, qd, tau, ta, f0, f1, cons)
+            out = np.where(ok_a[..., None], tau + hi[..., None] * (ta - tau), out)
+            done |= ok_a
         out = np.where(ok_p[..., None], tau, out)
-        return out, ~ok_p, ~ok_p & ~np.isfinite(best)
+        return out, ~ok_p, ~done
+
+    def _search(self, q, qd, tau, ta, flo, fhi, cons) -> np.ndarray:
+        """``_fast_safety._search`` batched: Illinois false position on the slack along
+        ``τ_p + λ(τ_a − τ_p)``; returns the certified end ``hi`` of each bracket."""
+        lo = np.zeros(q.shape[:-1])
+        hi = np.ones(q.shape[:-1])
+        side = np.zeros(q.shape[:-1])
+        flo = np.maximum(flo, -1e3)
+        for _ in range(self.p.iters):
+            run = hi - lo > 1e-3
+            if not run.any():
+                break
+            with np.errstate(invalid="ignore", divide="ignore"):
+                lam = hi - fhi * (hi - lo) / (fhi - flo)
+            w = 0.02 * (hi - lo)
+            lam = np.minimum(np.maximum(lam, lo + w), hi - w)
+            f = self.slack(q, qd, tau + lam[..., None] * (ta - tau), cons)
+            up = run & (f >= 0.0)
+            dn = run & ~(f >= 0.0)
+            flo = np.where(up & (side == 1), 0.5 * flo, flo)
+            fhi = np.where(dn & (side == -1), 0.5 * fhi, fhi)
+            hi, fhi = np.where(up, lam, hi), np.where(up, f, fhi)
+            lo, flo = np.where(dn, lam, lo), np.where(dn, np.maximum(f, -1e3), flo)
+            side = np.where(up, 1, np.where(dn, -1, side))
+        return hi
 
     def braking_lemma_slack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Lemma B's slack: the smallest of ``ρ(v) − max(max_k ‖p_k − q‖, ‖p_K − q‖ + ρ(v_K))``,
