@@ -3,8 +3,8 @@
 For each collision scenario (randomized starts, seeds 0..episodes-1) and each configuration
 (env defaults: dt 0.05, 5 substeps, τ_max 20; the collision training config: dt 0.02,
 2 substeps, τ_max 50, q0_range 6), it runs the zero, random, ramming and control3 proposals
-through the filter, and control3 unfiltered for contrast, stepping ``BatchCore`` with the
-env's own integrator and swept collision detection. Also Lemma B on a grid and the filter's
+through the env's action pipeline with ``safety_filter=True``, and control3 without it for
+contrast (``BatchCore.step``: the env's own integrator and swept collision detection). Also Lemma B on a grid and the filter's
 cost per step for E = 1, 64, 1024.
 
     python benchmarks/safety_eval.py                       # 200 episodes, 20 s each
@@ -79,12 +79,15 @@ def rollout(
     filtered: bool,
     option: Any = True,
 ) -> dict[str, Any]:
-    """Run ``len(seeds)`` episodes of ``steps`` control periods in one batch; per-episode metrics
-    (collided agent-steps, closest swept pair, final max ‖q_i‖_X0, time to ε, energy Σ‖τ‖²dt)
-    and filter counters."""
-    b = BatchCore(num_envs=len(seeds), scenario=scenario, **config)
+    """Run ``len(seeds)`` episodes of ``steps`` control periods in one batch through the env's
+    action pipeline (``safety_filter=option`` when ``filtered``; the proposal handed over raw, the
+    pipeline clips and flags it); per-episode metrics (collided agent-steps, closest swept pair,
+    final max ‖q_i‖_X0, time to ε, energy Σ‖τ‖²dt of the applied torque) and filter counters."""
+    b = BatchCore(
+        num_envs=len(seeds), scenario=scenario, safety_filter=option if filtered else False,
+        **config,
+    )  # fmt: skip
     b.reset(seeds=list(seeds))
-    filt = make_filter(b, option) if filtered else None
     rng = np.random.default_rng(12345)
     prop = proposer(policy, rng)
     E, n = b.num_envs, b.n
@@ -94,20 +97,15 @@ def rollout(
     t_eps = np.full(E, np.nan)
     active = infeasible = 0
     max_corr = 0.0
-    admissible0 = bool(filt.admissible(b.q, b.qd).all()) if filt is not None else None
-    t_filter = 0.0
+    admissible0 = bool(b.reset_info()["filter_admissible"].all()) if filtered else None
     for k in range(steps):
-        tau = prop(b)
-        if filt is not None:
-            t0 = time.perf_counter()
-            res = filt(b.q, b.qd, tau)
-            t_filter += time.perf_counter() - t0
-            tau = res.tau
-            active += int(res.active.sum())
-            infeasible += int(res.infeasible.sum())
-            max_corr = max(max_corr, float(res.correction.max()))
+        _, _, term, _, info = b.step(prop(b) / b.tau_max)
+        tau = info["tau"]
         energy += (tau**2).sum((-1, -2)) * b.dt
-        _, _, term, _, info = b.step(tau / b.tau_max)
+        if filtered:
+            active += int(info["filter_active"].sum())
+            infeasible += int(info["filter_infeasible"].sum())
+            max_corr = max(max_corr, float(info["filter_correction"].max()))
         collided += info["collided"].sum(-1)
         closest = np.minimum(closest, info["swept_min_pair_dist"].min(-1))
         reached = info["dist_to_x0"].max(-1) <= b.eps
@@ -129,7 +127,6 @@ def rollout(
         "infeasible_agent_steps": infeasible if filtered else None,
         "max_correction": max_corr if filtered else None,
         "admissible_at_reset": admissible0,
-        "filter_s_per_step": t_filter / steps if filtered else None,
         "final_max_speed": float(np.linalg.norm(b.qd, axis=-1).max()),
     }  # fmt: skip
 
@@ -152,29 +149,28 @@ def lemma_grid(config: dict[str, Any]) -> dict[str, float]:
     }  # fmt: skip
 
 
-def timing(E: int, reps: int) -> dict[str, Any]:
-    """Seconds per env step (env defaults, collision-star, random proposals) without and with
-    the filter; the median of ``reps`` timed steps after a warm-up."""
-    b = BatchCore(num_envs=E, scenario="collision-star", randomize=True)
-    b.reset(seeds=list(range(E)))
-    f = make_filter(b)
-    rng = np.random.default_rng(0)
-    a = rng.uniform(-1, 1, (reps + 3,) + b.q.shape)
-    for k in range(3):
-        b.step(a[k])
-        f(b.q, b.qd, b.tau_max * a[k])
-    t_step, t_filt = [], []
-    for k in range(3, reps + 3):
-        tau = b.tau_max * a[k]
-        t0 = time.perf_counter()
-        res = f(b.q, b.qd, tau)
-        t1 = time.perf_counter()
-        b.step(res.tau / b.tau_max)
-        t2 = time.perf_counter()
-        t_filt.append(t1 - t0)
-        t_step.append(t2 - t1)
-    s, fl = float(np.median(t_step)), float(np.median(t_filt))
-    return {"E": E, "step_s": s, "filter_s": fl, "factor": (s + fl) / s}
+def timing(E: int, reps: int, policy: str = "random") -> dict[str, Any]:
+    """Seconds per env step (``BatchCore.step``, env defaults, collision-star, ``policy``'s
+    proposals) with ``safety_filter`` off and on, interleaved, each the median of ``reps`` timed
+    steps after a warm-up."""
+    cores = [
+        BatchCore(num_envs=E, scenario="collision-star", randomize=True, safety_filter=f)
+        for f in (False, True)
+    ]
+    prop = proposer(policy, np.random.default_rng(0))
+    for b in cores:
+        b.reset(seeds=list(range(E)))
+        for _ in range(3):
+            b.step(prop(b) / b.tau_max)
+    times: list[list[float]] = [[], []]
+    for _ in range(reps):
+        for k, b in enumerate(cores):
+            a = prop(b) / b.tau_max
+            t0 = time.perf_counter()
+            b.step(a)
+            times[k].append(time.perf_counter() - t0)
+    off, on = float(np.median(times[0])), float(np.median(times[1]))
+    return {"E": E, "policy": policy, "step_s": off, "filtered_step_s": on, "factor": on / off}
 
 
 def _fmt(x: Any) -> str:
@@ -214,12 +210,13 @@ def tables(res: dict[str, Any]) -> str:
     for cname, lm in res["lemma"].items():
         out.append(f"| {cname} | " + " | ".join(_fmt(v) for v in lm.values()) + " |")
     if res.get("timing"):
-        out.append("\n### Cost per env step (collision-star, random proposals, this machine)\n")
-        out.append("| E | env step (s) | filter (s) | filtered / unfiltered |")
-        out.append("|---|---|---|---|")
+        out.append("\n### Cost per env step (BatchCore.step, collision-star, env defaults)\n")
+        out.append("| E | proposals | step, filter off (s) | step, filter on (s) | on / off |")
+        out.append("|---|---|---|---|---|")
         for t in res["timing"]:
             out.append(
-                f"| {t['E']} | {t['step_s']:.3g} | {t['filter_s']:.3g} | {t['factor']:.2f}× |"
+                f"| {t['E']} | {t['policy']} | {t['step_s']:.3g} | {t['filtered_step_s']:.3g} "
+                f"| {t['factor']:.2f}× |"
             )
     return "\n".join(out) + "\n"
 
@@ -261,9 +258,10 @@ def main(argv: list[str] | None = None) -> None:
                 )
                 (out / "results.json").write_text(json.dumps(res, indent=1))
     if not a.no_timing:
-        for E in (1, 64, 1024):
-            res["timing"].append(timing(E, a.timing_reps))
-            print(f"[timing] {res['timing'][-1]}", flush=True)
+        for pol in ("random", "control3"):
+            for E in (1, 64, 1024):
+                res["timing"].append(timing(E, a.timing_reps, pol))
+                print(f"[timing] {res['timing'][-1]}", flush=True)
     res["wall_s"] = time.perf_counter() - t_all
     (out / "results.json").write_text(json.dumps(res, indent=1))
     (out / "tables.md").write_text(tables(res))

@@ -94,13 +94,14 @@ def _search(xi, yi, vx, vy, px, py, bx, by, flo, fhi, th, h, K, nx, ny, b, cnt, 
             dt, iters):  # fmt: skip
     """The smallest certified ``λ`` found on ``τ(λ) = τ_p + λ(τ_a − τ_p)``: ``iters`` steps of
     false position (Illinois) on the slack, bracket ``[lo, hi]`` with ``slack(lo) < 0 ≤
-    slack(hi)``; returns ``hi`` (always certified)."""
+    slack(hi)``, stopped early once ``hi − lo ≤ 10⁻³`` or ``slack(hi) ≤ 10⁻⁵``; returns ``hi``
+    (always certified)."""
     lo = 0.0
     hi = 1.0
     side = 0
     flo = max(flo, -1e3)
     for _ in range(iters):
-        if hi - lo <= 1e-3:
+        if hi - lo <= 1e-3 or fhi <= 1e-5:  # bracket small, or hi within 1e-5 of the boundary
             break
         lam = hi - fhi * (hi - lo) / (fhi - flo)
         w = 0.02 * (hi - lo)  # keep strictly inside the bracket

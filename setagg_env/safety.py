@@ -63,7 +63,7 @@ class SafetyParams:
     accel_fraction: float = 0.6
     brake_fraction: float = 0.95
     margin: float = 1e-3
-    iters: int = 6
+    iters: int = 4
     backend: str = "auto"
 
 
@@ -332,7 +332,7 @@ class SafetyFilter:
         side = np.zeros(q.shape[:-1])
         flo = np.maximum(flo, -1e3)
         for _ in range(self.p.iters):
-            run = hi - lo > 1e-3
+            run = (hi - lo > 1e-3) & (fhi > 1e-5)
             if not run.any():
                 break
             with np.errstate(invalid="ignore", divide="ignore"):

@@ -299,3 +299,33 @@ def test_option_errors() -> None:
     f = safety.make_safety_filter(True, **kw)
     with pytest.raises(ValueError, match=r"shape \(E, n, m\)"):
         f(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)))
+
+
+def test_through_the_env_option() -> None:
+    """``parallel_env(..., safety_filter=True)``: random actions, the pipeline's info fields, no
+    collision; the reset says the start is admissible."""
+    import setagg_env
+
+    env = setagg_env.parallel_env(
+        scenario="collision-switching", randomize=True, safety_filter=True
+    )
+    _, info = env.reset(seed=3)
+    assert all(bool(info[a]["filter_admissible"]) for a in env.agents)
+    rng = np.random.default_rng(0)
+    closest, active = np.inf, 0
+    for _ in range(60):
+        acts = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+        _, _, _, _, info = env.step(acts)
+        for a in env.agents:
+            closest = min(closest, float(info[a]["swept_min_pair_dist"]))
+            active += bool(info[a]["filter_active"])
+            assert not info[a]["filter_infeasible"] and not info[a]["collided"]
+            assert np.all(np.abs(info[a]["tau"]) <= 20.0)
+    assert closest >= 0.2 and active > 0
+
+
+def test_env_option_errors() -> None:
+    with pytest.raises(ValueError, match=r"safety_filter\.bogus"):
+        BatchCore(scenario="collision-star", safety_filter={"bogus": 1})
+    with pytest.raises(ValueError, match="sensing_radius and safety_radius"):
+        BatchCore(scenario="fixed", safety_filter=True)
