@@ -221,6 +221,58 @@ def tables(res: dict[str, Any]) -> str:
     return "\n".join(out) + "\n"
 
 
+def versus_simulate(scenario: str, seeds: list[int], seconds: float) -> dict[str, Any]:
+    """The same randomized starts (env defaults) under the continuous control3 of
+    ``sa.simulate`` (RK4 dt 0.01 with its step-size control, torque unbounded) and under the
+    env's filtered and unfiltered expert: final max ‖q_i‖_X0, closest pair (sa.simulate: at the
+    recorded states every 0.05 s; the env: swept), energy ∫‖τ‖²dt (medians)."""
+    import dataclasses
+
+    import setagg_env as sa
+
+    b = BatchCore(num_envs=len(seeds), scenario=scenario, randomize=True)
+    b.reset(seeds=list(seeds))
+    assert not b.shift.any(), "the starts must not shift the sets (randomize.set_shift = 0)"
+    d_fin, close, energy = [], [], []
+    for e in range(len(seeds)):
+        sc = dataclasses.replace(b.scenario, q0=b.q[e].copy(), qd0=b.qd[e].copy())
+        ro = sa.simulate(sc, t_final=seconds, dt=0.01, record_dt=0.05)
+        d = np.linalg.norm(ro.q[:, :, None] - ro.q[:, None], axis=-1)
+        d[:, np.arange(b.n), np.arange(b.n)] = np.inf
+        close.append(float(d.min()))
+        d_fin.append(float(b.dist_to_x0(np.broadcast_to(ro.q[-1], b.q.shape))[e].max()))
+        energy.append(float(((ro.tau[:-1] ** 2).sum((-1, -2)) * np.diff(ro.t)).sum()))
+    steps = int(round(seconds / b.dt))
+    on = rollout(scenario, CONFIGS["defaults"], seeds, steps, "control3", True)
+    off = rollout(scenario, CONFIGS["defaults"], seeds, steps, "control3", False)
+    return {
+        "scenario": scenario, "episodes": len(seeds), "seconds": seconds,
+        "simulate": {"final_max_dist_x0_median": float(np.median(d_fin)),
+                     "closest_pair": float(min(close)), "energy_median": float(np.median(energy))},
+        "filtered": on, "unfiltered": off,
+    }  # fmt: skip
+
+
+def versus_table(rows: list[dict[str, Any]]) -> str:
+    out = [
+        "| scenario | episodes | run | final max ‖q‖_X0 (median) | closest pair | energy (median) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        s, on, off = r["simulate"], r["filtered"], r["unfiltered"]
+        k = f"| {r['scenario']} | {r['episodes']} "
+        out.append(
+            k + f"| sa.simulate control3 (continuous) | {s['final_max_dist_x0_median']:.3g} "
+            f"| {s['closest_pair']:.4f} | {s['energy_median']:.4g} |"
+        )
+        for name, x in (("env expert + filter", on), ("env expert, no filter", off)):
+            out.append(
+                k + f"| {name} | {x['final_max_dist_x0_median']:.3g} "
+                f"| {x['closest_swept_pair']:.4f} | {x['energy_median']:.4g} |"
+            )
+    return "\n".join(out) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200)
@@ -231,9 +283,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-timing", action="store_true")
     ap.add_argument("--timing-reps", type=int, default=20)
     ap.add_argument("--out", default="docs/results/safety")
+    ap.add_argument(
+        "--versus-simulate", type=int, default=0, metavar="N",
+        help="only compare N starts per scenario with sa.simulate's continuous control3",
+    )  # fmt: skip
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.versus_simulate:
+        rows = []
+        for sc in a.scenarios:
+            rows.append(versus_simulate(sc, list(range(a.versus_simulate)), a.seconds))
+            print(f"[versus] {sc}: {rows[-1]['simulate']}", flush=True)
+        (out / "versus_simulate.json").write_text(json.dumps(rows, indent=1))
+        (out / "versus_simulate.md").write_text(versus_table(rows))
+        print(versus_table(rows))
+        return
     res: dict[str, Any] = {"args": vars(a), "episodes": {}, "lemma": {}, "timing": []}
     t_all = time.perf_counter()
     for cname in a.configs:
