@@ -287,9 +287,23 @@ def main(argv: list[str] | None = None) -> None:
         "--versus-simulate", type=int, default=0, metavar="N",
         help="only compare N starts per scenario with sa.simulate's continuous control3",
     )  # fmt: skip
+    ap.add_argument(
+        "--timing-only", action="store_true",
+        help="rerun only the cost table into the existing results.json / tables.md",
+    )  # fmt: skip
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.timing_only:
+        res = json.loads((out / "results.json").read_text())
+        res["timing"] = [
+            timing(E, a.timing_reps, pol) for pol in ("random", "control3") for E in (1, 64, 1024)
+        ]
+        res["timing_args"] = {"timing_reps": a.timing_reps}
+        (out / "results.json").write_text(json.dumps(res, indent=1))
+        (out / "tables.md").write_text(tables(res))
+        print(tables(res).split("### Cost")[-1])
+        return
     if a.versus_simulate:
         rows = []
         for sc in a.scenarios:
