@@ -4,10 +4,13 @@ For each collision scenario (randomized starts, seeds 0..episodes-1) and each co
 (env defaults: dt 0.05, 5 substeps, τ_max 20; the collision training config: dt 0.02,
 2 substeps, τ_max 50, q0_range 6), it runs the zero, random, ramming and control3 proposals
 through the env's action pipeline with ``safety_filter=True``, and control3 without it for
-contrast (``BatchCore.step``: the env's own integrator and swept collision detection). Also Lemma B on a grid and the filter's
-cost per step for E = 1, 64, 1024.
+contrast (``BatchCore.step``: the env's own integrator and swept collision detection). Also
+Lemma B on a grid, the filtered step's cost for E = 1, 64, 1024, and (a separate mode) the same
+starts under the continuous control3 of ``sa.simulate``.
 
-    python benchmarks/safety_eval.py                       # 200 episodes, 20 s each
+    python benchmarks/safety_eval.py                       # 200 episodes, 20 s each (~9 min)
+    python benchmarks/safety_eval.py --timing-only --timing-reps 50     # rerun the cost table
+    python benchmarks/safety_eval.py --versus-simulate 10  # vs sa.simulate (~3 min)
     python benchmarks/safety_eval.py --episodes 20 --seconds 5 --out /tmp/s   # quick
 
 Writes ``results.json`` and ``tables.md`` to ``--out`` (default ``docs/results/safety``).
@@ -255,7 +258,8 @@ def versus_simulate(scenario: str, seeds: list[int], seconds: float) -> dict[str
 
 def versus_table(rows: list[dict[str, Any]]) -> str:
     out = [
-        "| scenario | episodes | run | final max ‖q‖_X0 (median) | closest pair | energy (median) |",
+        "| scenario | episodes | run | final max ‖q‖_X0 (median) | closest pair "
+        "| energy (median) |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -331,7 +335,8 @@ def main(argv: list[str] | None = None) -> None:
                 print(
                     f"[{cname}] {sc} {pol} filter={'on' if filt else 'off'}: "
                     f"{r['episodes_with_collision']}/{r['episodes']} episodes collided, closest "
-                    f"{r['closest_swept_pair']:.4f}, final max d0 {r['final_max_dist_x0_median']:.3g}"
+                    f"{r['closest_swept_pair']:.4f}, "
+                    f"final max d0 {r['final_max_dist_x0_median']:.3g}"
                     f", infeasible {r['infeasible_agent_steps']}, {r['wall_s']:.1f} s",
                     flush=True,
                 )
