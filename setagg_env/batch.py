@@ -5,7 +5,7 @@ thin shells around :class:`BatchCore`; observations, rewards and flags are compu
 once, for every env and agent, with no Python loop over either.
 
 Observation of agent i (float32, in this order; ``K`` neighbour slots, ``S`` sensed slots,
-``p`` model parameters; SPEC §6 — only what agent i may know):
+``p`` model parameters; spec §6 — only what agent i may know):
 
 =======================  =========  =====================================================
 field                    size       meaning
@@ -76,6 +76,11 @@ class Randomization:
                 f"randomize.graph must be one of {list(RANDOM_GRAPHS)}, got {self.graph!r}"
             )
         positive("randomize.graph_param", self.graph_param)
+        if self.graph == "erdos_renyi" and self.graph_param > 1:
+            raise ValueError(
+                "randomize.graph_param is the edge probability p of erdos_renyi and must be in "
+                f"(0, 1], got {self.graph_param!r}"
+            )
         if self.min_separation is not None:
             positive("randomize.min_separation", self.min_separation)
 
@@ -197,27 +202,7 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
             f"sensing_radius must be > safety_radius (R > r > 0), got R={out['R']}, r={out['r']}"
         )
     _check_scenario(sc, law, out["randomize"], out["r"])
-    n = sc.n
-    if cfg.neighbor_slots is None:
-        if out["randomize"] is not None and out["randomize"].graph is not None:
-            out["K"] = n - 1
-        else:
-            modes = (
-                sc.graph.graphs
-                if hasattr(sc.graph, "graphs")
-                else [getattr(sc.graph, "graph", sc.graph)]
-            )
-            out["K"] = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
-    else:
-        out["K"] = positive_int("neighbor_slots", cfg.neighbor_slots, minimum=0)
-    if cfg.sensed_slots is None:
-        out["S"] = 0 if out["R"] is None else n - 1
-    else:
-        out["S"] = positive_int("sensed_slots", cfg.sensed_slots, minimum=0)
-        if out["S"] > 0 and out["R"] is None:
-            raise ValueError(
-                "sensed_slots > 0 needs a sensing_radius (the scenario's law has no R)"
-            )
+    out["K"], out["S"] = _slots(cfg, sc, out["randomize"], out["R"])
     if not isinstance(cfg.terminate_on_collision, bool):
         raise ValueError(
             f"terminate_on_collision must be a bool, got {cfg.terminate_on_collision!r}"
@@ -241,6 +226,8 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
         raise ValueError(
             f"safety_filter must be False, True or a dict of the filter's parameters, got {sf!r}"
         )
+    rz_ = out["randomize"]
+    _check_starts(sc, rz_, out["state_bound"], _min_separation(rz_, law, out["r"]))
     return out
 
 
@@ -257,6 +244,133 @@ def resolve_backend(backend: Any) -> str:
     if backend == "numba" and _fast.numba is None:
         raise ValueError("backend='numba' needs numba installed (pip install numba), or use 'auto'")
     return backend
+
+
+def _slots(cfg: EnvConfig, sc: Scenario, rz: Randomization | None, R: float | None):
+    """``(K, S)``: neighbour and sensed slots (defaults, or the options checked against n − 1)."""
+    n = sc.n
+    if cfg.neighbor_slots is None:
+        if rz is not None and rz.graph is not None:
+            K = n - 1
+        else:
+            modes = sc.graph.topologies()
+            K = max(1, int(max(np.max((np.asarray(g.A) > 0).sum(-1)) for g in modes)))
+    else:
+        K = _slot_count("neighbor_slots", cfg.neighbor_slots, n)
+    if cfg.sensed_slots is None:
+        S = 0 if R is None else n - 1
+    else:
+        S = _slot_count("sensed_slots", cfg.sensed_slots, n)
+        if S > 0 and R is None:
+            raise ValueError(
+                "sensed_slots > 0 needs a sensing_radius (the scenario's law has no R)"
+            )
+    return K, S
+
+
+def _slot_count(name: str, value: Any, n: int) -> int:
+    """A slot option: an integer in ``[0, n − 1]`` (agent i has at most n − 1 others)."""
+    k = positive_int(name, value, minimum=0)
+    if k > max(n - 1, 0):
+        raise ValueError(
+            f"{name} must be <= n - 1 = {n - 1} (agent i has at most {n - 1} other agents; "
+            f"more slots would always be empty), got {value!r}"
+        )
+    return k
+
+
+def _min_separation(rz: Randomization | None, law: Any, r: float | None) -> float | None:
+    """The smallest initial pair distance of a drawn episode: ``randomize.min_separation``, else
+    ``2 r`` under a collision-avoiding law, else none."""
+    if rz is None:
+        return None
+    if rz.min_separation is None and r is not None and law is not None and law.avoids_collisions:
+        return 2.0 * r
+    return rz.min_separation
+
+
+def _check_starts(
+    sc: Scenario, rz: Randomization | None, bound: float, min_sep: float | None
+) -> None:
+    """Initial states the env can run: inside ``state_bound`` (beyond it an episode would end at
+    step 1; ``state_bound <= 1e30`` keeps float32 observations finite), a random graph that can
+    be drawn, and room to place the agents ``min_sep`` apart."""
+    if rz is None:
+        for name, x in (("q0", sc.q0), ("qd0", sc.qd0)):
+            big = float(np.max(np.abs(x))) if x.size else 0.0
+            if big > bound:
+                raise ValueError(
+                    f"{name} of scenario {sc.name!r} reaches |{name}| = {big:.4g} > "
+                    f"state_bound={bound:.4g}: every episode would end at step 1; raise "
+                    f"state_bound (at most 1e30, observations are float32) or move the start"
+                )
+        return
+    if rz.set_shift + rz.q0_range > bound:
+        raise ValueError(
+            f"randomize.q0_range + randomize.set_shift = {rz.q0_range:.4g} + {rz.set_shift:.4g} "
+            f"must be <= state_bound={bound:.4g} (a start beyond it ends the episode at step 1; "
+            "observations are float32): lower them or raise state_bound (at most 1e30)"
+        )
+    if rz.qd0_range > bound:
+        raise ValueError(
+            f"randomize.qd0_range={rz.qd0_range:.4g} must be <= state_bound={bound:.4g} (a start "
+            "beyond it ends the episode at step 1): lower it or raise state_bound (at most 1e30)"
+        )
+    if rz.graph is not None:
+        _check_random_graph(rz, sc.n)
+    if min_sep is not None and sc.n > 1:
+        _check_packing(rz, sc.n, sc.m, min_sep)
+
+
+def _check_random_graph(rz: Randomization, n: int) -> None:
+    """Draw one graph of ``rz.graph`` with a throwaway generator: what reset will do."""
+    try:
+        _random_graph(rz.graph, n, rz.graph_param, np.random.default_rng(0))
+    except ValueError as exc:
+        hint = ""
+        if rz.graph == "random_geometric":
+            thr = float(np.sqrt(np.log(max(n, 2)) / (np.pi * n)))
+            hint = (
+                f" (agents are uniform in the unit square: the connectivity threshold is about "
+                f"sqrt(ln n / (pi n)) = {thr:.3g}; a radius >= sqrt(2) always connects)"
+            )
+        elif rz.graph == "erdos_renyi":
+            hint = f" (connectivity needs p above about ln(n)/n = {np.log(max(n, 2)) / n:.3g})"
+        if not hint:
+            raise ValueError(
+                f"randomize.graph={rz.graph!r} cannot be built for n={n} agents ({exc}): "
+                "choose another randomize.graph"
+            ) from None
+        raise ValueError(
+            f"randomize.graph_param={rz.graph_param!r} cannot give a connected {rz.graph} graph "
+            f"of n={n} agents{hint}: raise randomize.graph_param ({exc})"
+        ) from None
+
+
+def _check_packing(rz: Randomization, n: int, m: int, min_sep: float) -> None:
+    """Room for ``n`` agents pairwise ``> min_sep`` apart in ``[-q0_range, q0_range]^m``: the
+    volume bound first (balls of radius ``min_sep/2`` around the agents are disjoint and lie in
+    the cube grown by ``min_sep/2``), then one trial of reset's sampler (1000 draws)."""
+    from math import gamma, pi
+
+    vol_ball = pi ** (m / 2) / gamma(m / 2 + 1) * (min_sep / 2) ** m
+    need = ((n * vol_ball) ** (1.0 / m) - min_sep) / 2  # smallest q0_range by volume
+    if rz.q0_range < need:
+        raise ValueError(
+            f"randomize.q0_range={rz.q0_range:.4g} is too small to place n={n} agents "
+            f"{min_sep:.4g} apart in [-q0_range, q0_range]^{m} (volume bound: q0_range >= "
+            f"{need:.4g}): raise randomize.q0_range or lower randomize.min_separation"
+        )
+    rng = np.random.default_rng(0)
+    for _ in range(1000):
+        q = rng.uniform(-rz.q0_range, rz.q0_range, (n, m))
+        if mt.min_pair_distance(q) > min_sep:
+            return
+    raise ValueError(
+        f"randomize.q0_range={rz.q0_range:.4g}: drawing n={n} agents uniformly in "
+        f"[-q0_range, q0_range]^{m} gives no placement {min_sep:.4g} apart in 1000 draws "
+        "(reset would fail): raise randomize.q0_range or lower randomize.min_separation"
+    )
 
 
 def _from_mapping(name: str, cls: type, d: Any) -> Any:
@@ -284,12 +398,10 @@ def _check_scenario(sc: Scenario, law: Any, rz: Randomization | None, r: float |
     if law is None or not law.avoids_collisions or r is None:
         return
     if rz is None:
-        rel = ctl.pair_offsets(sc.q0)
-        d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(sc.n, np.inf))
-        i, j = np.unravel_index(np.argmin(d), d.shape)
-        if d[i, j] <= r:
+        i, j, dij = mt.closest_pair(sc.q0)
+        if dij <= r:
             raise ValueError(
-                f"q0: agents {i} and {j} of {sc.name!r} start {d[i, j]:.4g} apart, within the "
+                f"q0: agents {i} and {j} of {sc.name!r} start {dij:.4g} apart, within the "
                 f"safety radius r={r} of {law.name} (Theorem 3 needs every initial distance > r)"
             )
     elif rz.min_separation is not None and rz.min_separation <= r:
@@ -377,6 +489,25 @@ class ObsLayout:
 # --------------------------------------------------------------------------- core
 
 
+@dataclass(frozen=True)
+class EnvState:
+    """The core's state, read-only (``BatchCore.state_view()``): views whose arrays cannot be
+    written, so a reader cannot change an episode by accident."""
+
+    q: np.ndarray  # (E, n, m)
+    qd: np.ndarray  # (E, n, m)
+    t: np.ndarray  # (E,) time [s]
+    steps: np.ndarray  # (E,) control periods since the reset
+    shift: np.ndarray  # (E, 1, m) the episode's translation of the sets (zeros without one)
+    A: np.ndarray  # (E, n, n) current adjacency
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 @dataclass
 class StepInfo:
     """Per-env, per-agent arrays reported in ``info``."""
@@ -434,6 +565,8 @@ class BatchCore:
         self.t = np.zeros(E)
         self.steps = np.zeros(E, dtype=np.int64)
         self.started = np.zeros(E, dtype=bool)  # reset() since construction
+        self.q_start = np.zeros((E, n, m))  # each episode's initial state
+        self.qd_start = np.zeros((E, n, m))
         self.shift = np.zeros((E, 1, m))
         self.A_env: np.ndarray | None = None  # (E, n, n) per-episode graphs
         self.rngs = [np.random.default_rng() for _ in range(E)]
@@ -451,7 +584,7 @@ class BatchCore:
         if self._A_fixed is not None:
             return self._A_fixed
         g = self.scenario.graph
-        if hasattr(g, "mode"):
+        if g.kind == "switching":
             return g.adjacency(self.t + 1e-9 * self.dt)
         return np.stack([g.adjacency(float(ti)) for ti in self.t])  # continuously varying weights
 
@@ -491,6 +624,38 @@ class BatchCore:
         self.t[idx] = 0.0
         self.steps[idx] = 0
         self.started[idx] = True
+        self.q_start[idx] = self.q[idx]
+        self.qd_start[idx] = self.qd[idx]
+
+    def state_view(self) -> EnvState:
+        """The current state as read-only arrays (:class:`EnvState`)."""
+        A = self.adjacency()
+        return EnvState(
+            *(
+                _read_only(np.asarray(x))
+                for x in (self.q, self.qd, self.t, self.steps, self.shift, A)
+            )
+        )
+
+    def episode_scenario(self, e: int = 0) -> Scenario:
+        """Env ``e``'s current episode as a :class:`Scenario` (its sampled start, sets moved by
+        its shift, its drawn graph), so the same start runs in ``sa.simulate`` too."""
+        from . import graphs as gr_
+
+        e = int(e)
+        sc = self.scenario
+        shift = self.shift[e, 0]
+        sets = (
+            st.AgentSets([s.translate(shift) for s in sc.sets])
+            if self.rand is not None and np.any(shift != 0)
+            else sc.sets
+        )
+        graph = gr_.from_adjacency(self.A_env[e]) if self.A_env is not None else sc.graph
+        return Scenario(
+            dynamics=sc.dynamics, sets=sets, graph=graph, q0=self.q_start[e].copy(),
+            qd0=self.qd_start[e].copy(), law=sc.law, t_final=self.max_cycles * self.dt,
+            dt=sc.dt, name=f"{sc.name}[episode]", description=sc.description,
+        )  # fmt: skip
 
     def reset_info(self) -> dict[str, np.ndarray]:
         """Per-env, per-agent arrays for the reset's ``info``: with the safety filter,
@@ -503,14 +668,7 @@ class BatchCore:
     def _sample(self, idx: np.ndarray) -> None:
         rz = self.rand
         n, m = self.n, self.m
-        min_sep = rz.min_separation
-        if (
-            min_sep is None
-            and self.r is not None
-            and self.law is not None
-            and self.law.avoids_collisions
-        ):
-            min_sep = 2.0 * self.r
+        min_sep = _min_separation(rz, self.law, self.r)
         for e in idx:  # reset only: per-env generators keep seeding exact
             rng = self.rngs[e]
             shift = (

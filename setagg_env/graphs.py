@@ -1,4 +1,5 @@
-"""Communication graphs (SPEC §3): fixed, switching and time-varying weighted undirected graphs.
+"""Communication graphs (docs/spec.md §3): fixed, switching and time-varying weighted
+undirected graphs.
 
 Agent indices are 0-based everywhere. Every graph object is a :class:`GraphProcess`:
 
@@ -133,6 +134,14 @@ class GraphProcess:
 
     n: int
     is_fixed: bool = False
+    #: what the graph is: ``"fixed"``, ``"switching"`` (piecewise constant) or
+    #: ``"time_varying"`` (continuous weights on a fixed edge set)
+    kind: str = "process"
+
+    def topologies(self) -> list[Graph]:
+        """The fixed graphs whose edge sets this process takes (one for fixed and
+        time-varying graphs, the modes of a switching one)."""
+        raise NotImplementedError
 
     def adjacency(self, t: float = 0.0) -> np.ndarray:
         """Adjacency at time ``t``: ``(n, n)`` (``(..., n, n)`` if batched), read-only."""
@@ -205,6 +214,10 @@ class Graph(GraphProcess):
     """
 
     is_fixed = True
+    kind = "fixed"
+
+    def topologies(self) -> list[Graph]:
+        return [self]
 
     def __init__(self, A: Any) -> None:
         arr = as_array("A", A)
@@ -268,7 +281,7 @@ class Graph(GraphProcess):
 
     @cached_property
     def lambda2(self) -> float | np.ndarray:
-        """Algebraic connectivity: the second-smallest Laplacian eigenvalue (SPEC's λ₂).
+        """Algebraic connectivity: the second-smallest Laplacian eigenvalue (spec §4 λ₂).
 
         Positive iff connected, and then the smallest nonzero eigenvalue. 0 for ``n = 1``.
         """
@@ -658,6 +671,10 @@ class Switching(GraphProcess):
     """
 
     is_fixed = False
+    kind = "switching"
+
+    def topologies(self) -> list[Graph]:
+        return list(self.graphs)
 
     def __init__(
         self,
@@ -807,6 +824,10 @@ class TimeVarying(GraphProcess):
     """
 
     is_fixed = False
+    kind = "time_varying"
+
+    def topologies(self) -> list[Graph]:
+        return [self.graph]
 
     def __init__(
         self,
@@ -938,7 +959,7 @@ def check_connectivity(
       starts in ``[0, horizon)``. Defaults for a cyclic one: ``T = K period`` (one full cycle)
       and ``horizon = K period`` (windows repeat with that period). An explicit schedule needs
       ``T``; ``horizon`` defaults to ``times[-1] + T``.
-    - ``"Theorem 1"`` and ``"Theorem 3"`` (SPEC §4) assume a fixed graph: a non-fixed graph
+    - ``"Theorem 1"`` and ``"Theorem 3"`` (docs/spec.md §4) assume a fixed graph: a non-fixed graph
       warns as well.
     """
     if not isinstance(graph, GraphProcess):

@@ -1,5 +1,6 @@
-"""Scenarios: the paper's seven experiments (SPEC §5, exact values), a registry, and
-scenario files (YAML or TOML). Agent numbers in SPEC are 1-based; here they are 0-based."""
+"""Scenarios: the paper's seven experiments (docs/spec.md §5, exact values), a registry, and
+scenario files (YAML or TOML). Agent numbers in docs/spec.md are 1-based; here they are
+0-based."""
 
 from __future__ import annotations
 
@@ -13,32 +14,28 @@ import numpy as np
 
 from . import control as ctl
 from . import graphs as gr
+from . import metrics as mt
 from . import sets as st
 from ._validate import as_array, positive
 from .dynamics import Lagrangian, TwoLinkArm, dynamics_from_dict
+from .options import load_yaml_file
 
 
-def _closest_pair(q: np.ndarray) -> tuple[int, int, float]:
-    """``(i, j, ‖q_i − q_j‖)`` of the closest pair of ``q (n, m)``: all pairs for small ``n``, a
-    k-d tree (O(n log n) time, O(n) memory) from 128 agents on."""
-    n = q.shape[0]
-    if n < 2:
-        return 0, 0, float("inf")
-    if n < 128:
-        rel = ctl.pair_offsets(q)
-        d = np.sqrt(np.einsum("ijm,ijm->ij", rel, rel)) + np.diag(np.full(n, np.inf))
-        i, j = np.unravel_index(np.argmin(d), d.shape)
-        return int(i), int(j), float(d[i, j])
-    from scipy.spatial import cKDTree
-
-    dist, idx = cKDTree(q).query(q, k=2)
-    i = int(np.argmin(dist[:, 1]))
-    return i, int(idx[i, 1]), float(dist[i, 1])
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only copy: a validated start cannot be edited in place (``sc.q0[0, 0] = nan``
+    raises); build a new one with ``sc.with_(q0=...)``."""
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass
 class Scenario:
-    """Everything one experiment needs: agents' model, local sets, graph, initial state, law."""
+    """Everything one experiment needs: agents' model, local sets, graph, initial state, law.
+
+    ``q0`` and ``qd0`` are stored as read-only float64 copies (validated once, they stay valid);
+    change them with :meth:`with_`.
+    """
 
     dynamics: Lagrangian
     sets: Any  # list of sets or st.AgentSets
@@ -82,8 +79,10 @@ class Scenario:
                 ) from exc
         n = self.graph.n
         m = self.dynamics.dim
-        self.q0 = as_array("q0", self.q0, shape=(n, m))
-        self.qd0 = np.zeros((n, m)) if self.qd0 is None else as_array("qd0", self.qd0, shape=(n, m))
+        self.q0 = _read_only(as_array("q0", self.q0, shape=(n, m)))
+        self.qd0 = _read_only(
+            np.zeros((n, m)) if self.qd0 is None else as_array("qd0", self.qd0, shape=(n, m))
+        )
         if self.sets.n != n:
             raise ValueError(
                 f"sets has {self.sets.n} sets but the graph has n={n} agents: give one set per agent"
@@ -140,7 +139,7 @@ class Scenario:
         else:
             gr.check_connectivity(self.graph, theorem, horizon=self.t_final)
         if law.avoids_collisions:
-            i, j, dij = _closest_pair(self.q0)
+            i, j, dij = mt.closest_pair(self.q0)
             if dij <= law.r:  # type: ignore[attr-defined]
                 raise ValueError(
                     f"q0: agents {i} and {j} start {dij:.4g} apart, within the safety radius "
@@ -164,6 +163,27 @@ class Scenario:
             "t_final": self.t_final,
             "dt": self.dt,
         }
+
+
+def _part(key: str, build: Callable[[Any], Any], d: Any) -> Any:
+    """``build(d)`` for the scenario's ``dynamics``/``law`` entry, with every key checked: a key
+    that does not round-trip through the built object's ``to_dict()`` is unknown and refused
+    (naming the scenario key, the bad key and the valid ones), and a constructor's
+    ``TypeError`` becomes a ``ValueError`` naming ``key``."""
+    if not isinstance(d, dict):
+        raise ValueError(f"scenario {key!r} must be a mapping with a 'type', got {d!r}")
+    try:
+        obj = build(d)
+    except TypeError as exc:
+        raise ValueError(f"scenario {key!r}: {exc}") from None
+    valid = sorted(obj.to_dict())
+    unknown = sorted(str(k) for k in d if k not in valid)
+    if unknown:
+        raise ValueError(
+            f"unknown key(s) {unknown} in scenario {key!r} ({d.get('type')!r}); valid keys are "
+            f"{valid}"
+        )
+    return obj
 
 
 def scenario_from_dict(d: dict[str, Any]) -> Scenario:
@@ -191,13 +211,13 @@ def scenario_from_dict(d: dict[str, Any]) -> Scenario:
         sc = make_scenario(base)
         kw: dict[str, Any] = {}
         if "dynamics" in d:
-            kw["dynamics"] = dynamics_from_dict(d["dynamics"])
+            kw["dynamics"] = _part("dynamics", dynamics_from_dict, d["dynamics"])
         if "sets" in d:
             kw["sets"] = [st.set_from_dict(s) for s in d["sets"]]
         if "graph" in d:
             kw["graph"] = gr.graph_from_dict(d["graph"])
         if "law" in d:
-            kw["law"] = None if d["law"] is None else ctl.law_from_dict(d["law"])
+            kw["law"] = None if d["law"] is None else _part("law", ctl.law_from_dict, d["law"])
         for key in ("q0", "qd0", "t_final", "dt", "name", "description"):
             if key in d:
                 kw[key] = d[key]
@@ -208,12 +228,12 @@ def scenario_from_dict(d: dict[str, Any]) -> Scenario:
                 f"scenario file needs '{key}' (or 'base: NAME' of a registered scenario)"
             )
     return Scenario(
-        dynamics=dynamics_from_dict(d["dynamics"]),
+        dynamics=_part("dynamics", dynamics_from_dict, d["dynamics"]),
         sets=[st.set_from_dict(s) for s in d["sets"]],
         graph=gr.graph_from_dict(d["graph"]),
         q0=d["q0"],
         qd0=d.get("qd0"),
-        law=None if d.get("law") is None else ctl.law_from_dict(d["law"]),
+        law=None if d.get("law") is None else _part("law", ctl.law_from_dict, d["law"]),
         t_final=d.get("t_final", 100.0),
         dt=d.get("dt", 0.01),
         name=d.get("name", "custom"),
@@ -245,15 +265,15 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"scenario file {str(path)!r} does not exist")
-    text = path.read_text()
     if path.suffix in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text)
+        data = load_yaml_file(path)  # a syntax error names the file and the line
     elif path.suffix == ".toml":
         import tomllib
 
-        data = tomllib.loads(text)
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
     else:
         raise ValueError(f"scenario file must end in .yaml, .yml or .toml, got {path.suffix!r}")
     if not isinstance(data, dict):

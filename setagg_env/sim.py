@@ -17,6 +17,23 @@ from .metrics import min_pair_distance
 # ------------------------------------------------------------------------------- core
 
 
+def rk4(f: Any, t: float, q: np.ndarray, qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of the second-order system ``q̈ = f(t, q, q̇)`` (the numpy
+    integrator; the compiled kernels of :mod:`setagg_env._fast` run the same stages in their own
+    data layouts — per env, blocks of envs, one arm — pinned to this one by
+    ``tests/test_speed_paths.py`` and justified by ``benchmarks/throughput.py``'s core rows)."""
+    k1v = f(t, q, qd)
+    k2x = qd + 0.5 * h * k1v
+    k2v = f(t + 0.5 * h, q + 0.5 * h * qd, k2x)
+    k3x = qd + 0.5 * h * k2v
+    k3v = f(t + 0.5 * h, q + 0.5 * h * k2x, k3x)
+    k4x = qd + h * k3v
+    k4v = f(t + h, q + h * k3x, k4x)
+    q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
+    qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return q_new, qd_new
+
+
 class Core:
     """Scenario arrays made once: model, per-agent sets (with an optional per-env ``shift``),
     graph. Every method is array in, array out, batched over ``(E, n, m)``."""
@@ -44,7 +61,7 @@ class Core:
         self.m = model.dim
         self.graph_fixed = bool(getattr(graph, "is_fixed", True))
         self._A0 = graph.adjacency(0.0) if self.graph_fixed else None
-        self._time_varying = (not self.graph_fixed) and not hasattr(graph, "mode")
+        self._time_varying = graph.kind == "time_varying"
         # the compiled step (numba, optional: setagg_env._fast) where it covers model and sets
         self._fast = _fast.plan(model, sets) if shift is None and backend != "numpy" else None
 
@@ -71,16 +88,7 @@ class Core:
         if self._fast is not None and q.ndim == 3 and np.shape(q) == np.shape(qd):
             return _fast.rk4_hold(self._fast, q, qd, tau, h)
         acc = self.model.accel
-        k1v = acc(q, qd, tau)
-        k2x = qd + 0.5 * h * k1v
-        k2v = acc(q + 0.5 * h * qd, k2x, tau)
-        k3x = qd + 0.5 * h * k2v
-        k3v = acc(q + 0.5 * h * k2x, k3x, tau)
-        k4x = qd + h * k3v
-        k4v = acc(q + h * k3x, k4x, tau)
-        q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
-        qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
-        return q_new, qd_new
+        return rk4(lambda _t, x, v: acc(x, v, tau), 0.0, q, qd, h)
 
     def rk4_law(
         self,
@@ -107,16 +115,7 @@ class Core:
             tau = law(x, v, self.offset(x), a, self.model)
             return self.model.accel(x, v, tau)
 
-        k1v = f(t, q, qd)
-        k2x = qd + 0.5 * h * k1v
-        k2v = f(t + 0.5 * h, q + 0.5 * h * qd, k2x)
-        k3x = qd + 0.5 * h * k2v
-        k3v = f(t + 0.5 * h, q + 0.5 * h * k2x, k3x)
-        k4x = qd + h * k3v
-        k4v = f(t + h, q + h * k3x, k4x)
-        q_new = q + (h / 6.0) * (qd + 2 * k2x + 2 * k3x + k4x)
-        qd_new = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
-        return q_new, qd_new
+        return rk4(f, t, q, qd, h)
 
     def segments(self, t0: float, t1: float) -> list[tuple[float, float]]:
         """``[t0, t1]`` split at the graph's switch instants (a switch lands on a step boundary)."""
@@ -143,7 +142,7 @@ class Core:
         """Advance by ``h`` with continuous feedback, splitting at switches.
 
         With ``barrier=(R, r)`` (control3), step-size control whenever a pair is within ``R``
-        (SPEC §7), per env (:meth:`_advance_batch`): a substep is accepted only if step
+        (spec §7), per env (:meth:`_advance_batch`): a substep is accepted only if step
         doubling agrees to ``tol``, no pair gap ``‖q_i − q_j‖ − r`` shrinks by more than half
         and no pair can have passed through another (:meth:`_try`), so the barrier cannot be
         jumped. Returns ``(q, qd, n_substeps)``, the largest number of substeps any env took."""
@@ -177,7 +176,7 @@ class Core:
         hi: np.ndarray,
         barrier: tuple[float, float],
     ):
-        """One try of a substep ``hh`` for a group of envs (SPEC §7). Envs with a pair within
+        """One try of a substep ``hh`` for a group of envs (spec §7). Envs with a pair within
         ``R`` take step doubling (the two half steps are the result) and get the error
         ``max|q₁ − q₂| + h·max|q̇₁ − q̇₂|``; the others one RK4 step and error 0.
 
@@ -273,7 +272,7 @@ class Core:
         levels: int,
     ):
         """Advance ``q``, ``qd (E, n, m)`` over ``[a, a + L]`` with step-size control, each env
-        with its own substep ``L / 2**level`` (SPEC §7; envs are independent: an env's path
+        with its own substep ``L / 2**level`` (spec §7; envs are independent: an env's path
         is the one it takes alone). A try (:meth:`_try`) is accepted if its error is at most
         ``tol`` and the gap test passes (or at ``levels`` halvings); then the level moves by
         the predicted factor ``0.9 (tol/err)^{1/5}`` (:func:`_level_delta`: grow ≤ 4×, on the
@@ -391,6 +390,22 @@ class Rollout:
         return self.q[-1]
 
 
+def _multiple(name: str, value: float, step_name: str, step: float) -> int:
+    """``value / step`` as a whole number ``>= 1`` (within a relative 1e-9, so ``3.0 / 0.1``
+    passes); otherwise a ``ValueError`` naming both: ``simulate`` never silently stops short of
+    ``t_final`` (``t_final=1.0, dt=0.4``) or runs no step at all (``t_final=0.1, dt=1.0``)."""
+    ratio = value / step
+    k = int(round(ratio))
+    if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
+        lo = max(1, int(np.floor(ratio + 1e-9))) * step
+        raise ValueError(
+            f"{name}={value:g} must be a whole multiple (>= 1) of {step_name}={step:g}: it is "
+            f"{ratio:.6g} steps; use {name}={lo:g} or {lo + step:g}, or a {step_name} that "
+            f"divides {name}"
+        )
+    return k
+
+
 def simulate(
     scenario: Any,
     law: ctl.Law | None = None,
@@ -410,19 +425,12 @@ def simulate(
     ``control_dt`` and held (``control_dt`` must be a multiple of ``dt``). Collision-avoiding
     laws get step-size control in continuous mode. ``method="solve_ivp"``: scipy DOP853 at
     ``rtol``/``atol`` (reference). Records every ``record_dt`` (default ``max(dt, control_dt)``);
+    ``t_final`` and ``record_dt`` must be whole multiples of the step (``control_dt`` if given,
+    else ``dt``), within a relative 1e-9: anything else is a ``ValueError`` naming both;
     row k of ``tau`` is the law at the recorded state ``x(t_k)``: with ``control_dt``, the torque
     held on ``[t_k, t_k + control_dt)``.
     """
-    if not hasattr(scenario, "core") or not hasattr(scenario, "validate_for"):
-        raise ValueError(f"scenario must be a setagg_env.Scenario, got {scenario!r}")
-    law = scenario.law if law is None else law
-    if law is None:
-        raise ValueError("law is None and the scenario has no default law: pass law=")
-    if not isinstance(law, ctl.Law):
-        raise ValueError(
-            "law must be a setagg_env.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
-            f"got {law!r}"
-        )
+    law = _checked_law(scenario, law)
     t_final = positive("t_final", scenario.t_final if t_final is None else t_final)
     dt = positive("dt", scenario.dt if dt is None else dt)
     choice("method", method, ("rk4", "solve_ivp"))
@@ -434,112 +442,142 @@ def simulate(
             raise ValueError(f"control_dt={control_dt} must be a positive multiple of dt={dt}")
     scenario.validate_for(law)
     period = control_dt if hold else dt
+    pname = "control_dt" if hold else "dt"
     record_dt = period if record_dt is None else positive("record_dt", record_dt)
-    rec_every = max(1, int(round(record_dt / period)))
-    n_steps = int(round(t_final / period))
+    rec_every = _multiple("record_dt", record_dt, pname, period)
+    n_steps = _multiple("t_final", t_final, pname, period)
     core = scenario.core()
     q = scenario.q0[None].astype(np.float64).copy()
     qd = scenario.qd0[None].astype(np.float64).copy()
-    barrier = (law.R, law.r) if law.avoids_collisions else None
-
-    ts, qs, qds, taus, As = [], [], [], [], []
-
-    def record(t, q, qd, tau):
-        ts.append(t)
-        qs.append(q[0].copy())
-        qds.append(qd[0].copy())
-        taus.append(tau[0].copy())
-        As.append(np.broadcast_to(core.adjacency(t), (core.n, core.n)).copy())
+    if method == "solve_ivp":
+        advance = _IvpStepper(core, law, hold, rtol, atol)
+    else:
+        advance = _Rk4Stepper(core, law, hold, period, int(round(period / dt)))
 
     def sample(t, q, qd):
         # sample-and-hold: the torque held on [t, t + control_dt), with that interval's graph
         # (graph switches land on control boundaries)
         return core.tau(law, t, q, qd, core.adjacency(t + 0.5 * period))
 
+    record = _Recorder(core)
     bar = _progress(n_steps, progress, getattr(scenario, "name", "simulate"))
-    n_sub_total = 0
-    if method == "solve_ivp":
+    t = 0.0
+    tau = sample(t, q, qd) if hold else core.tau(law, t, q, qd)
+    record(t, q, qd, tau)
+    for step in range(n_steps):
+        t1 = (step + 1) * period
+        q, qd = advance(t, t1, q, qd, tau)  # with hold, tau is the sample taken at t
+        t = t1
+        if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+            raise FloatingPointError(
+                f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
+                f"(={control_dt}); docs/spec.md §7: sample-and-hold of control1 on the arm "
+                "needs k·dt·37 < 2"
+            )
+        if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
+            tau = sample(t, q, qd)
+        if (step + 1) % rec_every == 0:
+            if not hold:  # continuous feedback: the law at x(t_k) with the graph at t_k
+                tau = core.tau(law, t, q, qd)
+            record(t, q, qd, tau)
+        bar.update(1)
+    bar.close()
+    return record.rollout(
+        law=law, scenario=scenario, dt=dt, control_dt=control_dt, method=method,
+        info={"substeps": advance.substeps},
+    )  # fmt: skip
+
+
+def _checked_law(scenario: Any, law: ctl.Law | None) -> ctl.Law:
+    if not hasattr(scenario, "core") or not hasattr(scenario, "validate_for"):
+        raise ValueError(f"scenario must be a setagg_env.Scenario, got {scenario!r}")
+    law = scenario.law if law is None else law
+    if law is None:
+        raise ValueError("law is None and the scenario has no default law: pass law=")
+    if not isinstance(law, ctl.Law):
+        raise ValueError(
+            "law must be a setagg_env.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
+            f"got {law!r}"
+        )
+    return law
+
+
+class _Recorder:
+    """The rows of a :class:`Rollout`, shared by both integrators of :func:`simulate`."""
+
+    def __init__(self, core: Core) -> None:
+        self.core = core
+        self.ts: list[float] = []
+        self.qs: list[np.ndarray] = []
+        self.qds: list[np.ndarray] = []
+        self.taus: list[np.ndarray] = []
+        self.As: list[np.ndarray] = []
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
+        n = self.core.n
+        self.ts.append(t)
+        self.qs.append(q[0].copy())
+        self.qds.append(qd[0].copy())
+        self.taus.append(tau[0].copy())
+        self.As.append(np.broadcast_to(self.core.adjacency(t), (n, n)).copy())
+
+    def rollout(self, **fields: Any) -> Rollout:
+        return Rollout(
+            t=np.asarray(self.ts), q=np.asarray(self.qs), qd=np.asarray(self.qds),
+            tau=np.asarray(self.taus), A=np.asarray(self.As), **fields,
+        )  # fmt: skip
+
+
+class _Rk4Stepper:
+    """:func:`simulate`'s fixed-step RK4 over one period: the held torque in ``substeps`` steps,
+    or the law at every stage with the step-size control of collision-avoiding laws."""
+
+    def __init__(self, core: Core, law: ctl.Law, hold: bool, period: float, substeps: int):
+        self.core, self.law, self.hold = core, law, hold
+        self.period, self.n_sub = period, substeps
+        self.barrier = (law.R, law.r) if law.avoids_collisions else None
+        self.substeps = 0  # substeps taken by the step-size control (continuous feedback)
+
+    def __call__(self, t, t1, q, qd, tau):
+        if self.hold:
+            return self.core.step_hold(tau, q, qd, self.period, self.n_sub)
+        q, qd, ns = self.core.step_law(self.law, t, q, qd, self.period, self.barrier)
+        self.substeps += ns
+        return q, qd
+
+
+class _IvpStepper:
+    """:func:`simulate`'s reference: scipy's DOP853 over one period, split at graph switches."""
+
+    def __init__(self, core: Core, law: ctl.Law, hold: bool, rtol: float, atol: float):
+        self.core, self.law, self.hold, self.rtol, self.atol = core, law, hold, rtol, atol
+        self.substeps = 0
+
+    def _unpack(self, y):
+        n, m = self.core.n, self.core.m
+        return y[: n * m].reshape(1, n, m), y[n * m :].reshape(1, n, m)
+
+    def _rhs(self, tt, y, A, tau_h):
+        core, law = self.core, self.law
+        x, v = self._unpack(y)
+        if tau_h is None:
+            a = core.adjacency(tt) if core._time_varying else A
+            tau_h = law(x, v, core.offset(x), a, core.model)
+        return np.concatenate([v.ravel(), core.model.accel(x, v, tau_h).ravel()])
+
+    def __call__(self, t, t1, q, qd, tau):
         from scipy.integrate import solve_ivp
 
-        n, m = core.n, core.m
-
-        def unpack(y):
-            return y[: n * m].reshape(1, n, m), y[n * m :].reshape(1, n, m)
-
-        def rhs_law(tt, y, A):
-            x, v = unpack(y)
-            a = core.adjacency(tt) if core._time_varying else A
-            return np.concatenate(
-                [
-                    v.ravel(),
-                    core.model.accel(x, v, law(x, v, core.offset(x), a, core.model)).ravel(),
-                ]
-            )
-
-        t = 0.0
-        tau_h = sample(t, q, qd) if hold else None
-        record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
-        for step in range(n_steps):
-            t1 = (step + 1) * period
-            y = np.concatenate([q.ravel(), qd.ravel()])
-            for a, b in core.segments(t, t1):
-                A = core.adjacency(0.5 * (a + b))
-                if hold:
-                    fun = lambda tt, yy, tau_h=tau_h: np.concatenate(  # noqa: E731
-                        [unpack(yy)[1].ravel(), core.model.accel(*unpack(yy), tau_h).ravel()]
-                    )
-                else:
-                    fun = lambda tt, yy, A=A: rhs_law(tt, yy, A)  # noqa: E731
-                sol = solve_ivp(fun, (a, b), y, method="DOP853", rtol=rtol, atol=atol)
-                if not sol.success:
-                    raise RuntimeError(f"solve_ivp failed on [{a}, {b}]: {sol.message}")
-                y = sol.y[:, -1]
-            q, qd = unpack(y)
-            t = t1
-            if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
-                tau_h = sample(t, q, qd)
-            if (step + 1) % rec_every == 0:
-                record(t, q, qd, tau_h if hold else core.tau(law, t, q, qd))
-            bar.update(1)
-    else:
-        substeps = int(round(period / dt))
-        t = 0.0
-        tau = sample(t, q, qd) if hold else core.tau(law, t, q, qd)
-        record(t, q, qd, tau)
-        for step in range(n_steps):
-            t1 = (step + 1) * period
-            if hold:  # tau: the sample taken at t
-                q, qd = core.step_hold(tau, q, qd, period, substeps)
-            else:
-                q, qd, ns = core.step_law(law, t, q, qd, period, barrier)
-                n_sub_total += ns
-            t = t1
-            if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
-                raise FloatingPointError(
-                    f"state became non-finite at t={t:.4g}: reduce dt (={dt}) or control_dt "
-                    f"(={control_dt}); SPEC §7: sample-and-hold of control1 on the arm needs k·dt·37 < 2"
-                )
-            if hold:  # the next sample: row k holds the torque applied on [t_k, t_k + control_dt)
-                tau = sample(t, q, qd)
-            if (step + 1) % rec_every == 0:
-                if not hold:  # continuous feedback: the law at x(t_k) with the graph at t_k
-                    tau = core.tau(law, t, q, qd)
-                record(t, q, qd, tau)
-            bar.update(1)
-    bar.close()
-    return Rollout(
-        t=np.asarray(ts),
-        q=np.asarray(qs),
-        qd=np.asarray(qds),
-        tau=np.asarray(taus),
-        A=np.asarray(As),
-        law=law,
-        scenario=scenario,
-        dt=dt,
-        control_dt=control_dt,
-        method=method,
-        info={"substeps": n_sub_total},
-    )
+        y = np.concatenate([q.ravel(), qd.ravel()])
+        tau_h = tau if self.hold else None
+        for a, b in self.core.segments(t, t1):
+            A = self.core.adjacency(0.5 * (a + b))
+            fun = lambda tt, yy, A=A: self._rhs(tt, yy, A, tau_h)  # noqa: E731
+            sol = solve_ivp(fun, (a, b), y, method="DOP853", rtol=self.rtol, atol=self.atol)
+            if not sol.success:
+                raise RuntimeError(f"solve_ivp failed on [{a}, {b}]: {sol.message}")
+            y = sol.y[:, -1]
+        return self._unpack(y)
 
 
 class _NoBar:

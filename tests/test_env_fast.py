@@ -121,12 +121,16 @@ def test_fused_substeps_threaded_batch_equals_numpy() -> None:
 
 @needs_numba
 @pytest.mark.parametrize("name", ["fixed", "collision-complete"])
-def test_more_slots_than_agents_equal_paths(name: str) -> None:
-    """``neighbor_slots``/``sensed_slots`` beyond n: empty (zero) slots on both paths."""
+def test_all_slots_equal_paths_and_more_refused(name: str) -> None:
+    """``neighbor_slots``/``sensed_slots`` = n − 1 (every other agent): both paths agree, the
+    slots beyond the neighbours stay empty; more than n − 1 slots are refused by name."""
     n = 8 if name == "fixed" else 16
-    opts = {"neighbor_slots": n + 3, "sensed_slots": n + 2 if name != "fixed" else 0}
+    with pytest.raises(ValueError, match="neighbor_slots must be <= n - 1"):
+        BatchCore(scenario=name, neighbor_slots=n + 3)
+    opts = {"neighbor_slots": n - 1, "sensed_slots": n - 1 if name != "fixed" else 0}
     fast, plain = _pair(name, opts)
     assert np.array_equal(fast.observe(dtype=np.float64), plain.observe(dtype=np.float64))
     d = fast.layout.decode(fast.observe())
-    assert d["nbr_mask"][..., : n - 1].any() and not d["nbr_mask"][..., n - 1 :].any()
-    assert not d["nbr_rel"][..., n - 1 :, :].any()  # at most n - 1 neighbours
+    deg = (fast.adjacency() > 0).sum(-1)  # (E, n)
+    k = np.arange(n - 1)
+    np.testing.assert_array_equal(d["nbr_mask"], k < deg[..., None])
