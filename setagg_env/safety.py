@@ -17,7 +17,6 @@ apart, and the next state is in ``S`` again. The braking backup certifies from e
 
 from __future__ import annotations
 
-import types
 from dataclasses import dataclass
 from typing import Any
 
@@ -279,12 +278,12 @@ class SafetyFilter:
         with the env's RK4 substeps of the model (numpy); certified iff ``≥ 0``, −inf for NaN."""
         nv, b, mask = self._constraints(q, qd) if cons is None else cons
         h = self.dt / self.substeps
-        holder = types.SimpleNamespace(_fast=None, model=self.model)  # sim.Core's RK4, numpy
+        acc = self.model.accel
         x, v = q, qd
         s = np.full(q.shape[:-1], np.inf)
         with np.errstate(over="ignore", invalid="ignore"):
             for _ in range(self.substeps):
-                x, v = sim.Core.rk4_hold(holder, x, v, tau, h)
+                x, v = sim.rk4(lambda _t, y, w: acc(y, w, tau), 0.0, x, v, h)  # the numpy RK4
                 proj = np.einsum("...ijm,...im->...ij", nv, x) - b
                 s = np.minimum(s, np.where(mask, proj, np.inf).min(-1))
                 s = np.minimum(s, self.reach - np.linalg.norm(x - q, axis=-1))
@@ -349,11 +348,11 @@ class SafetyFilter:
         q, qd = _as3(q, "q"), _as3(qd, "qd")
         tb = self.backup(q, qd)
         h = self.dt / self.substeps
-        holder = types.SimpleNamespace(_fast=None, model=self.model)
+        acc = self.model.accel
         x, v = q, qd
         far = np.zeros(q.shape[:-1])
         for _ in range(self.substeps):
-            x, v = sim.Core.rk4_hold(holder, x, v, tb, h)
+            x, v = sim.rk4(lambda _t, y, w: acc(y, w, tb), 0.0, x, v, h)
             far = np.maximum(far, np.linalg.norm(x - q, axis=-1))
         sp = np.linalg.norm(v, axis=-1)
         end = np.linalg.norm(x - q, axis=-1) + self.rho(sp)
