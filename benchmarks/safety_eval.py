@@ -166,14 +166,20 @@ def timing(E: int, reps: int, policy: str = "random") -> dict[str, Any]:
         for _ in range(3):
             b.step(prop(b) / b.tau_max)
     times: list[list[float]] = [[], []]
+    cpu: list[list[float]] = [[], []]
     for _ in range(reps):
         for k, b in enumerate(cores):
             a = prop(b) / b.tau_max
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             b.step(a)
             times[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
     off, on = float(np.median(times[0])), float(np.median(times[1]))
-    return {"E": E, "policy": policy, "step_s": off, "filtered_step_s": on, "factor": on / off}
+    c_off, c_on = float(np.median(cpu[0])), float(np.median(cpu[1]))
+    return {
+        "E": E, "policy": policy, "step_s": off, "filtered_step_s": on, "factor": on / off,
+        "cpu_step_s": c_off, "cpu_filtered_step_s": c_on, "cpu_factor": c_on / c_off,
+    }  # fmt: skip
 
 
 def _fmt(x: Any) -> str:
@@ -214,12 +220,17 @@ def tables(res: dict[str, Any]) -> str:
         out.append(f"| {cname} | " + " | ".join(_fmt(v) for v in lm.values()) + " |")
     if res.get("timing"):
         out.append("\n### Cost per env step (BatchCore.step, collision-star, env defaults)\n")
-        out.append("| E | proposals | step, filter off (s) | step, filter on (s) | on / off |")
-        out.append("|---|---|---|---|---|")
+        out.append(
+            "| E | proposals | step, filter off (s) | step, filter on (s) | on / off "
+            "| CPU s, off | CPU s, on | on / off (CPU) |"
+        )
+        out.append("|---|---|---|---|---|---|---|---|")
         for t in res["timing"]:
             out.append(
                 f"| {t['E']} | {t['policy']} | {t['step_s']:.3g} | {t['filtered_step_s']:.3g} "
-                f"| {t['factor']:.2f}× |"
+                f"| {t['factor']:.2f}× | {t.get('cpu_step_s', float('nan')):.3g} "
+                f"| {t.get('cpu_filtered_step_s', float('nan')):.3g} "
+                f"| {t.get('cpu_factor', float('nan')):.2f}× |"
             )
     return "\n".join(out) + "\n"
 
