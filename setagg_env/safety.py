@@ -1,8 +1,18 @@
-"""Safety filter for any policy (the ``safety_filter=`` env option): placeholder interface.
+"""Safety filter for any policy (the ``safety_filter=`` env option; issue 13, ``docs/safety.md``).
 
-``make_safety_filter(option, ...)`` returns ``None`` for ``False`` and otherwise a callable
-``filt(q, qd, tau) -> FilterResult`` over ``(E, n, m)`` arrays; the env's action pipeline calls it
-on the clipped proposal and applies ``result.tau``.
+``make_safety_filter(option, ...)`` returns ``None`` for ``False`` and otherwise a
+:class:`SafetyFilter`: ``filt(q, qd, tau) -> FilterResult`` over ``(E, n, m)`` arrays. The env's
+action pipeline calls it on the clipped proposal and applies ``result.tau`` for ``dt``.
+
+The guarantee (proof in ``docs/safety.md``): with braking reach ``ρ(v) = v²/(2A) + v·dt`` the
+admissible set is ``S = {‖q̇_i‖ ≤ v_max, ‖q_i − q_j‖ ≥ r_s + ρ_i + ρ_j for every pair}``,
+``r_s = r + margin``. Each agent splits the slack of every pair it senses (``‖q_i − q_j‖ < R``)
+into two half-spaces ``r_s`` apart and certifies a held torque by simulating its *own* period
+with the env's integrator: every substep point in its half-space (and within ``reach`` of its
+start), and its braking ball ``B(q_i(dt), ρ(q̇_i(dt)))`` in the half-space at the end, with
+``‖q̇_i(dt)‖ ≤ v_max``. Half-spaces are convex, so the swept segments of a pair stay ``≥ r_s``
+apart, and the next state is in ``S`` again. The braking backup certifies from every state of
+``S`` where Lemma B (checked at run time, ``braking_lemma_slack``) holds.
 """
 
 from __future__ import annotations
@@ -12,13 +22,550 @@ from typing import Any
 
 import numpy as np
 
+from . import _fast, sim
+from . import dynamics as dy
+
 
 @dataclass
 class FilterResult:
+    """What :class:`SafetyFilter` returns for one control period (``(E, n)`` flags)."""
+
     tau: np.ndarray  # (E, n, m) applied torque, inside the torque box
     active: np.ndarray  # (E, n) bool: the filter changed this agent's torque
     correction: np.ndarray  # (E, n): ||tau_filtered - tau_proposed|| / tau_max
     infeasible: np.ndarray  # (E, n) bool: no certified action existed; the backup was applied
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The filter's parameters (``safety_filter={...}``); ``None`` means computed from θ.
+
+    - ``v_max``: speed limit ‖q̇_i‖ (rad/s) at the end of every period
+    - ``accel``: the braking deceleration A (rad/s²) of ρ(v); default ``accel_fraction`` of the
+      deceleration the torque box guarantees in every direction at ``v_max`` (docs/safety.md)
+    - ``accel_fraction``: that fraction (0, 1]
+    - ``brake_fraction``: the backup brakes at ``brake_fraction·A_box(v_max)`` (≥ A, harder than
+      ρ assumes: the slack of Lemma B)
+    - ``margin``: added to the safety radius r (absolute, rad): covers integrator round-off
+    - ``iters``: false-position steps on the segment from the proposal to its anchor
+    """
+
+    v_max: float = 2.0
+    accel: float | None = None
+    accel_fraction: float = 0.6
+    brake_fraction: float = 0.95
+    margin: float = 1e-3
+    iters: int = 4
+    backend: str = "auto"
+
+
+_VALID = tuple(SafetyParams.__dataclass_fields__)
+
+
+def _parse(option: Any) -> SafetyParams:
+    if option is True:
+        return SafetyParams()
+    if not isinstance(option, dict):
+        raise ValueError(
+            f"safety_filter must be False, True or a dict of parameters {list(_VALID)}, "
+            f"got {option!r}"
+        )
+    unknown = sorted(set(option) - set(_VALID))
+    if unknown:
+        raise ValueError(
+            f"unknown option safety_filter.{unknown[0]}; valid keys are "
+            + ", ".join(f"safety_filter.{k}" for k in _VALID)
+        )
+    p = SafetyParams(**option)
+    for name in ("v_max", "margin"):
+        v = getattr(p, name)
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"safety_filter.{name} must be a finite number > 0, got {v!r}")
+    if p.accel is not None and not (
+        isinstance(p.accel, (int, float)) and np.isfinite(p.accel) and p.accel > 0
+    ):
+        raise ValueError(f"safety_filter.accel must be None or a number > 0, got {p.accel!r}")
+    if not (isinstance(p.accel_fraction, (int, float)) and 0 < p.accel_fraction <= 1):
+        raise ValueError(
+            f"safety_filter.accel_fraction must be in (0, 1], got {p.accel_fraction!r}"
+        )
+    if not (isinstance(p.brake_fraction, (int, float)) and 0 < p.brake_fraction <= 1):
+        raise ValueError(
+            f"safety_filter.brake_fraction must be in (0, 1], got {p.brake_fraction!r}"
+        )
+    if not (isinstance(p.iters, int) and 1 <= p.iters <= 60):
+        raise ValueError(f"safety_filter.iters must be an int in [1, 60], got {p.iters!r}")
+    if p.backend not in ("auto", "numpy", "numba"):
+        raise ValueError(
+            f"safety_filter.backend must be 'auto', 'numpy' or 'numba', got {p.backend!r}"
+        )
+    return p
+
+
+def box_deceleration(model: Any, tau_max: float, v: float, n: int = 1) -> float:
+    """The deceleration ``A_box(v)`` that the torque box guarantees in every direction at speed
+    ``‖q̇‖ ≤ v`` for every configuration: ``min_k (τ_max − max|(C q̇)_k|) / max‖M_k‖`` over agents
+    (docs/safety.md §2). Two-link arm: ``‖M_k‖`` is largest at ``cos q_y = ±1``;
+    ``|(Cq̇)_1| ≤ |θ2|·φ·v²`` (φ = (1+√5)/2, the largest eigenvalue of ``[[0,1],[1,1]]``),
+    ``|(Cq̇)_2| ≤ |θ2|·v²``. Point mass: ``τ_max / mass``. ``None`` for other models."""
+    if isinstance(model, dy.TwoLinkArm):
+        th = np.broadcast_to(model.theta, (max(n, 1), 3)) if model.theta.ndim == 1 else model.theta
+        t1, t2, t3 = th[:, 0], th[:, 1], th[:, 2]
+        row1 = np.maximum(np.hypot(t1 + 2 * t2, t3 + t2), np.hypot(t1 - 2 * t2, t3 - t2))
+        row2 = np.maximum(np.hypot(t3 + t2, t3), np.hypot(t3 - t2, t3))
+        phi = 0.5 * (1 + np.sqrt(5.0))
+        a1 = (tau_max - np.abs(t2) * phi * v * v) / row1
+        a2 = (tau_max - np.abs(t2) * v * v) / row2
+        return float(np.min(np.minimum(a1, a2)))
+    if isinstance(model, dy.PointMass):
+        return float(tau_max / np.max(model.mass))
+    return None  # type: ignore[return-value]
+
+
+class SafetyFilter:
+    """The certified-action filter (docs/safety.md). Call it on ``(E, n, m)`` float64 arrays."""
+
+    def __init__(
+        self,
+        p: SafetyParams,
+        *,
+        model: Any,
+        tau_max: float,
+        dt: float,
+        substeps: int,
+        R: float,
+        r: float,
+    ) -> None:
+        self.p, self.model = p, model
+        self.tau_max, self.dt, self.substeps = float(tau_max), float(dt), int(substeps)
+        self.R, self.r = float(R), float(r)
+        self.r_s = self.r + p.margin
+        a_box = box_deceleration(model, self.tau_max, p.v_max, self._n_hint())
+        if p.accel is None:
+            if a_box is None:
+                raise ValueError(
+                    f"safety_filter.accel has no default for the model {type(model).__name__}: "
+                    "set safety_filter.accel to a deceleration its torque bound guarantees"
+                )
+            if a_box <= 0:
+                raise ValueError(
+                    f"tau_max={tau_max} cannot brake the model at safety_filter.v_max={p.v_max} "
+                    "(Coriolis terms exceed the torque bound): lower safety_filter.v_max or "
+                    "raise tau_max"
+                )
+            self.A = p.accel_fraction * a_box
+            self.A_brake = max(self.A, p.brake_fraction * a_box)
+        else:
+            self.A = float(p.accel)
+            self.A_brake = max(self.A, p.brake_fraction * a_box) if a_box else self.A
+        self.a_box = a_box
+        self.rho_max = self.rho(p.v_max)
+        # the reach δ: how far an agent may move in one period (unsensed pairs, docs/safety.md)
+        self.reach = 0.5 * (self.R - self.r_s) - self.rho_max
+        if self.reach < p.v_max * self.dt:
+            raise ValueError(
+                f"sensing_radius R={R} is too small for the filter: need R ≥ r + margin + "
+                f"2·(ρ(v_max) + v_max·dt) = {self.r_s + 2 * (self.rho_max + p.v_max * dt):.4g} "
+                f"(ρ(v_max)={self.rho_max:.4g} with A={self.A:.4g}); lower "
+                "safety_filter.v_max or raise sensing_radius"
+            )
+        self._theta: np.ndarray | None = None
+        use_numba = p.backend != "numpy" and isinstance(model, dy.TwoLinkArm) and _fast.ENABLED
+        if p.backend == "numba" and not use_numba:
+            raise ValueError(
+                "safety_filter.backend='numba' needs numba and the two-link arm: use 'auto'"
+            )
+        self.numba = use_numba
+
+    def _n_hint(self) -> int:
+        th = getattr(self.model, "theta", None)
+        return th.shape[0] if th is not None and th.ndim == 2 else 1
+
+    def rho(self, v: Any) -> Any:
+        """Braking reach ``ρ(v) = v²/(2A) + v·dt`` (docs/safety.md, Lemma B)."""
+        return v * v / (2.0 * self.A) + v * self.dt
+
+    # -- the pieces, batched
+    def backup(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Braking torque ``τ_b = clip(M(q)α_b + C(q, q̇)q̇)``,
+        ``α_b = −min(A_brake, ‖q̇‖/dt)·q̇/‖q̇‖`` (docs/safety.md, Lemma B)."""
+        sp = np.linalg.norm(qd, axis=-1, keepdims=True)
+        a = np.minimum(self.A_brake, sp / self.dt)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            alpha = np.where(sp > 0, -a * qd / np.where(sp > 0, sp, 1.0), 0.0)
+        tb = self.model.Mv(q, alpha) + self.model.Cqd(q, qd)
+        tb = np.clip(tb, -self.tau_max, self.tau_max)
+        return np.where(np.isfinite(tb), tb, 0.0)
+
+    def _constraints(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Per ordered pair ``(i, j)`` sensed by i: unit normal ``n_ij`` ``(E, n, n, m)``, bound
+        ``b_ij`` (i keeps ``n_ij·p ≥ b_ij``) and the mask ``(E, n, n)``."""
+        dq = q[..., :, None, :] - q[..., None, :, :]
+        d = np.linalg.norm(dq, axis=-1)
+        n = q.shape[-2]
+        mask = (d < self.R) & ~np.eye(n, dtype=bool)
+        rho = self.rho(np.linalg.norm(qd, axis=-1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nv = dq / np.where(mask, d, 1.0)[..., None]
+        g = d - self.r_s - rho[..., :, None] - rho[..., None, :]
+        c = d - rho[..., :, None] - 0.5 * g  # i's boundary, measured from q_j along n_ij
+        b = np.einsum("...ijm,...jm->...ij", nv, q) + c
+        return nv, b, mask
+
+    def admissible(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(E, n)``: agent i's speed ``≤ v_max`` and every sensed pair has
+        ``‖q_i − q_j‖ ≥ r_s + ρ_i + ρ_j`` (the admissible set S of docs/safety.md)."""
+        q, qd = _as3(q, "q"), _as3(qd, "qd")
+        dq = q[..., :, None, :] - q[..., None, :, :]
+        d = np.linalg.norm(dq, axis=-1)
+        rho = self.rho(np.linalg.norm(qd, axis=-1))
+        n = q.shape[-2]
+        need = self.r_s + rho[..., :, None] + rho[..., None, :]
+        bad = (d < need) & ~np.eye(n, dtype=bool)
+        return (np.linalg.norm(qd, axis=-1) <= self.p.v_max) & ~bad.any(-1)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> FilterResult:
+        q, qd, tau = _as3(q, "q"), _as3(qd, "qd"), _as3(tau, "tau")
+        if not (q.shape == qd.shape == tau.shape):
+            raise ValueError(
+                f"q, qd, tau must have one shape (E, n, m), got {q.shape}, {qd.shape}, {tau.shape}"
+            )
+        tau = np.clip(tau, -self.tau_max, self.tau_max)  # the contract's box (a no-op there)
+        if self.numba and q.shape[-1] == 2:
+            return self._numba(q, qd, tau)
+        out, active, infeasible = self._numpy(q, qd, tau, self.anchors(q, qd, tau))
+        out = np.clip(out, -self.tau_max, self.tau_max)  # round-off of the segment, never NaN
+        out[~np.isfinite(out)] = 0.0
+        corr = np.linalg.norm(out - tau, axis=-1) / self.tau_max
+        return FilterResult(out, active, corr, infeasible)
+
+    def anchors(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``(E, n, 2, m)``: the segment ends searched from the proposal, in order: the
+        speed-capped proposal (its acceleration rescaled so that ``‖q̇ + α dt‖ ≤ 0.9 v_max``) and
+        the braking backup :meth:`backup` (last: applied when nothing certifies)."""
+        tb = self.backup(q, qd)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            alpha = self.model.accel(q, qd, tau)
+            v_end = qd + alpha * self.dt
+            sp = np.linalg.norm(v_end, axis=-1, keepdims=True)
+            cap = 0.9 * self.p.v_max
+            v_t = np.where(sp > cap, v_end * (cap / np.where(sp > cap, sp, 1.0)), v_end)
+            ts = self.model.Mv(q, (v_t - qd) / self.dt) + self.model.Cqd(q, qd)
+        ts = np.clip(np.where(np.isfinite(ts), ts, tb), -self.tau_max, self.tau_max)
+        return np.stack([ts, tb], axis=-2)
+
+    def _numba(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> FilterResult:
+        E, n, _ = q.shape
+        if self._theta is None or self._theta.shape[0] != n:
+            self._theta = np.ascontiguousarray(self.model.params(n), dtype=np.float64)
+        out = np.empty_like(q)
+        active = np.empty((E, n), dtype=bool)
+        infeasible = np.empty((E, n), dtype=bool)
+        corr = np.empty((E, n))
+        kernel = _filter_parallel if _fast.threaded(E, n) else _filter_serial
+        kernel(
+            np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(tau),
+            self._theta, self.dt / self.substeps, self.substeps, self.R * self.R, self.r_s,
+            self.A, self.A_brake, self.dt, self.p.v_max, self.reach, self.p.iters, self.tau_max,
+            out, active, infeasible, corr,
+        )  # fmt: skip
+        return FilterResult(out, active, corr, infeasible)
+
+    # -- numpy reference path (any model)
+    def slack(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, cons=None) -> np.ndarray:
+        """``(E, n)``: the certificate's slack (rad) of agent i's held torque ``tau_i``, the
+        smallest margin of (C1)–(C4) (docs/safety.md; the speed margin times ``dt``), simulated
+        with the env's RK4 substeps of the model (numpy); certified iff ``≥ 0``, −inf for NaN."""
+        nv, b, mask = self._constraints(q, qd) if cons is None else cons
+        h = self.dt / self.substeps
+        acc = self.model.accel
+        x, v = q, qd
+        s = np.full(q.shape[:-1], np.inf)
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(self.substeps):
+                x, v = sim.rk4(lambda _t, y, w: acc(y, w, tau), 0.0, x, v, h)  # the numpy RK4
+                proj = np.einsum("...ijm,...im->...ij", nv, x) - b
+                s = np.minimum(s, np.where(mask, proj, np.inf).min(-1))
+                s = np.minimum(s, self.reach - np.linalg.norm(x - q, axis=-1))
+            sp = np.linalg.norm(v, axis=-1)
+            s = np.minimum(s, (self.p.v_max - sp) * self.dt)
+            proj = np.einsum("...ijm,...im->...ij", nv, x) - self.rho(sp)[..., None] - b
+            s = np.minimum(s, np.where(mask, proj, np.inf).min(-1))
+        finite = np.isfinite(x).all(-1) & np.isfinite(v).all(-1) & ~np.isnan(s)
+        return np.where(finite, s, -np.inf)
+
+    def certify(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, cons=None) -> np.ndarray:
+        """``(E, n)`` bool: agent i's held torque is certified (:meth:`slack` ``≥ 0``)."""
+        return self.slack(q, qd, tau, cons) >= 0.0
+
+    def _numpy(self, q, qd, tau, anchors):
+        cons = self._constraints(q, qd)
+        f0 = self.slack(q, qd, tau, cons)
+        ok_p = f0 >= 0.0
+        out = anchors[..., -1, :].copy()  # the backup where nothing certifies
+        done = ok_p.copy()
+        for k in range(anchors.shape[-2]):  # the first certified anchor, then the segment
+            ta = anchors[..., k, :]
+            f1 = self.slack(q, qd, ta, cons)
+            ok_a = (f1 >= 0.0) & ~done
+            if not ok_a.any():
+                continue
+            hi = self._search(q, qd, tau, ta, f0, f1, cons)
+            out = np.where(ok_a[..., None], tau + hi[..., None] * (ta - tau), out)
+            done |= ok_a
+        out = np.where(ok_p[..., None], tau, out)
+        return out, ~ok_p, ~done
+
+    def _search(self, q, qd, tau, ta, flo, fhi, cons) -> np.ndarray:
+        """The kernel's ``_search`` batched: Illinois false position on the slack along
+        ``τ_p + λ(τ_a − τ_p)``; returns the certified end ``hi`` of each bracket."""
+        lo = np.zeros(q.shape[:-1])
+        hi = np.ones(q.shape[:-1])
+        side = np.zeros(q.shape[:-1])
+        flo = np.maximum(flo, -1e3)
+        for _ in range(self.p.iters):
+            run = (hi - lo > 1e-3) & (fhi > 1e-5)
+            if not run.any():
+                break
+            with np.errstate(invalid="ignore", divide="ignore"):
+                lam = hi - fhi * (hi - lo) / (fhi - flo)
+            w = 0.02 * (hi - lo)
+            lam = np.minimum(np.maximum(lam, lo + w), hi - w)
+            f = self.slack(q, qd, tau + lam[..., None] * (ta - tau), cons)
+            up = run & (f >= 0.0)
+            dn = run & ~(f >= 0.0)
+            flo = np.where(up & (side == 1), 0.5 * flo, flo)
+            fhi = np.where(dn & (side == -1), 0.5 * fhi, fhi)
+            hi, fhi = np.where(up, lam, hi), np.where(up, f, fhi)
+            lo, flo = np.where(dn, lam, lo), np.where(dn, np.maximum(f, -1e3), flo)
+            side = np.where(up, 1, np.where(dn, -1, side))
+        return hi
+
+    def braking_lemma_slack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Lemma B's slack: the smallest of ``ρ(v) − max(max_k ‖p_k − q‖, ‖p_K − q‖ + ρ(v_K))``,
+        ``v_max − ‖v_K‖`` and ``reach − max_k ‖p_k − q‖`` for the braking backup held for one
+        period, per agent ``(E, n)`` (numpy; ``≥ 0`` where the lemma holds)."""
+        q, qd = _as3(q, "q"), _as3(qd, "qd")
+        tb = self.backup(q, qd)
+        h = self.dt / self.substeps
+        acc = self.model.accel
+        x, v = q, qd
+        far = np.zeros(q.shape[:-1])
+        for _ in range(self.substeps):
+            x, v = sim.rk4(lambda _t, y, w: acc(y, w, tb), 0.0, x, v, h)
+            far = np.maximum(far, np.linalg.norm(x - q, axis=-1))
+        sp = np.linalg.norm(v, axis=-1)
+        end = np.linalg.norm(x - q, axis=-1) + self.rho(sp)
+        rho0 = self.rho(np.linalg.norm(qd, axis=-1))
+        return np.minimum(
+            np.minimum(rho0 - np.maximum(far, end), self.p.v_max - sp), self.reach - far
+        )
+
+    def constants(self) -> dict[str, float]:
+        """The constants of docs/safety.md for this configuration."""
+        return {
+            "tau_max": self.tau_max, "dt": self.dt, "substeps": self.substeps, "R": self.R,
+            "r": self.r, "r_s": self.r_s, "v_max": self.p.v_max, "A_box(v_max)": self.a_box,
+            "A": self.A, "A_brake": self.A_brake, "rho(v_max)": self.rho_max, "reach": self.reach,
+        }  # fmt: skip
+
+
+# --------------------------------------------------------------------------- compiled kernel
+# The numpy reference path above as loops, one agent at a time, batched over envs (numba). The
+# agent's own period is simulated with ``_fast._hold_agent_v``, the same RK4 step of a held
+# torque that the env's ``hold_steps`` kernel integrates with, so the certified substep points
+# are the env's points. Nothing of the model is re-implemented: the anchors' inverse dynamics
+# come from the forward model ``dynamics.arm_qdd_cs`` (through ``_fast._arm_v``), affine in τ.
+
+if _fast.ENABLED:
+    import numba
+
+    _opts = {"cache": True, "nogil": True, "error_model": "numpy"}
+    _hold = _fast._hold_agent_v
+
+    @numba.njit(**_opts)
+    def _slack(x0, y0, vx0, vy0, tx, ty, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt):
+        """The certificate's slack of the torque ``(tx, ty)`` held for ``K`` substeps (rad):
+        the smallest of every substep point's margin to the half-spaces ``n·p ≥ b`` and to
+        ``reach``, the end speed's margin ``(vmax − ‖v_K‖)·dt`` and the end braking ball's margin
+        ``n·p_K − ρ(v_K) − b``; certified iff ``≥ 0`` (docs/safety.md (C1)–(C4)); NaN → −inf."""
+        x, y, vx, vy = x0, y0, vx0, vy0
+        s = np.inf
+        for _ in range(K):
+            x, y, vx, vy = _hold(x, y, vx, vy, tx, ty, th, h)
+            dx = x - x0
+            dy = y - y0
+            s = min(s, reach - np.sqrt(dx * dx + dy * dy))
+            for c in range(cnt):
+                s = min(s, nx[c] * x + ny[c] * y - b[c])
+        sp = np.sqrt(vx * vx + vy * vy)
+        s = min(s, (vmax - sp) * dt)
+        rho = sp * sp / (2.0 * A) + sp * dt
+        for c in range(cnt):
+            s = min(s, nx[c] * x + ny[c] * y - rho - b[c])
+        if not (
+            s == s and np.isfinite(x) and np.isfinite(y) and np.isfinite(vx) and np.isfinite(vy)
+        ):
+            return -np.inf
+        return s
+
+    @numba.njit(**_opts)
+    def _anchor_torques(qy, vx, vy, px, py, th, A_brake, dt, cap, tau_max):
+        """The two anchors of one arm: the speed-capped proposal and the braking backup
+        (:meth:`setagg_env.safety.SafetyFilter.anchors`). The inverse
+        dynamics ``τ = M(α − q̈(0))`` come from the forward model alone: ``q̈(τ)`` is affine in τ, so
+        ``M⁻¹``'s columns are ``q̈(e_k) − q̈(0)``."""
+        a0x, a0y = _fast._arm_v(th[0], th[1], th[2], qy, vx, vy, 0.0, 0.0)
+        a1x, a1y = _fast._arm_v(th[0], th[1], th[2], qy, vx, vy, 1.0, 0.0)
+        a2x, a2y = _fast._arm_v(th[0], th[1], th[2], qy, vx, vy, 0.0, 1.0)
+        w00, w10, w01, w11 = a1x - a0x, a1y - a0y, a2x - a0x, a2y - a0y  # M⁻¹
+        det = w00 * w11 - w01 * w10
+        m00, m01, m10, m11 = w11 / det, -w01 / det, -w10 / det, w00 / det  # M
+        # speed-capped proposal
+        apx = a0x + w00 * px + w01 * py
+        apy = a0y + w10 * px + w11 * py
+        ex = vx + apx * dt
+        ey = vy + apy * dt
+        se = np.sqrt(ex * ex + ey * ey)
+        if se > cap:
+            ex *= cap / se
+            ey *= cap / se
+        ax = (ex - vx) / dt - a0x
+        ay = (ey - vy) / dt - a0y
+        sx = min(max(m00 * ax + m01 * ay, -tau_max), tau_max)
+        sy = min(max(m10 * ax + m11 * ay, -tau_max), tau_max)
+        # braking backup
+        sp = np.sqrt(vx * vx + vy * vy)
+        ax = -a0x
+        ay = -a0y
+        if sp > 0:
+            a = min(A_brake, sp / dt) / sp
+            ax -= a * vx
+            ay -= a * vy
+        bx = min(max(m00 * ax + m01 * ay, -tau_max), tau_max)
+        by = min(max(m10 * ax + m11 * ay, -tau_max), tau_max)
+        if not (np.isfinite(sx) and np.isfinite(sy)):
+            sx, sy = bx, by
+        if not (np.isfinite(bx) and np.isfinite(by)):
+            bx, by = 0.0, 0.0
+        return sx, sy, bx, by
+
+    @numba.njit(**_opts)
+    def _search(xi, yi, vx, vy, px, py, bx, by, flo, fhi, th, h, K, nx, ny, b, cnt, reach, vmax, A,
+                dt, iters):  # fmt: skip
+        """The smallest certified ``λ`` found on ``τ(λ) = τ_p + λ(τ_a − τ_p)``: ``iters`` steps of
+        false position (Illinois) on the slack, bracket ``[lo, hi]`` with ``slack(lo) < 0 ≤
+        slack(hi)``, stopped early once ``hi − lo ≤ 10⁻³`` or ``slack(hi) ≤ 10⁻⁵``; returns ``hi``
+        (always certified)."""
+        lo = 0.0
+        hi = 1.0
+        side = 0
+        flo = max(flo, -1e3)
+        for _ in range(iters):
+            if hi - lo <= 1e-3 or fhi <= 1e-5:  # bracket small, or hi within 1e-5 of the boundary
+                break
+            lam = hi - fhi * (hi - lo) / (fhi - flo)
+            w = 0.02 * (hi - lo)  # keep strictly inside the bracket
+            lam = min(max(lam, lo + w), hi - w)
+            cx = px + lam * (bx - px)
+            cy = py + lam * (by - py)
+            f = _slack(xi, yi, vx, vy, cx, cy, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt)
+            if f >= 0.0:
+                hi, fhi = lam, f
+                if side == 1:
+                    flo *= 0.5
+                side = 1
+            else:
+                lo, flo = lam, max(f, -1e3)
+                if side == -1:
+                    fhi *= 0.5
+                side = -1
+        return hi
+
+    def _filter_py(q, qd, tau, theta, h, K, R2, rs, A, A_brake, dt, vmax, reach, iters, tau_max,
+                   out, active, infeas, corr):  # fmt: skip
+        E, n, _ = q.shape
+        cap = 0.9 * vmax
+        for e in numba.prange(E):
+            nx = np.empty(n)
+            ny = np.empty(n)
+            b = np.empty(n)
+            rho = np.empty(n)
+            ax = np.empty(2)
+            ay = np.empty(2)
+            for i in range(n):
+                sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
+                rho[i] = sp * sp / (2.0 * A) + sp * dt
+            for i in range(n):
+                xi, yi = q[e, i, 0], q[e, i, 1]
+                cnt = 0
+                for j in range(n):
+                    if j == i:
+                        continue
+                    dx = xi - q[e, j, 0]
+                    dy = yi - q[e, j, 1]
+                    d2 = dx * dx + dy * dy
+                    if not (d2 < R2):
+                        continue
+                    d = np.sqrt(d2)
+                    ux = dx / d
+                    uy = dy / d
+                    g = d - rs - rho[i] - rho[j]
+                    nx[cnt] = ux
+                    ny[cnt] = uy
+                    b[cnt] = ux * q[e, j, 0] + uy * q[e, j, 1] + d - rho[i] - 0.5 * g
+                    cnt += 1
+                th = theta[i]
+                vx, vy = qd[e, i, 0], qd[e, i, 1]
+                px, py = tau[e, i, 0], tau[e, i, 1]
+                corr[e, i] = 0.0
+                infeas[e, i] = False
+                f0 = _slack(xi, yi, vx, vy, px, py, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt)
+                if f0 >= 0.0:
+                    out[e, i, 0] = px
+                    out[e, i, 1] = py
+                    active[e, i] = False
+                    continue
+                active[e, i] = True
+                ax[0], ay[0], ax[1], ay[1] = _anchor_torques(
+                    yi, vx, vy, px, py, th, A_brake, dt, cap, tau_max
+                )
+                ox = ax[1]  # the backup, if nothing certifies
+                oy = ay[1]
+                found = False
+                for k in range(
+                    2
+                ):  # the first certified anchor; then the segment proposal -> anchor
+                    bx, by = ax[k], ay[k]
+                    f1 = _slack(
+                        xi, yi, vx, vy, bx, by, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt
+                    )
+                    if not (f1 >= 0.0):
+                        continue
+                    hi = _search(xi, yi, vx, vy, px, py, bx, by, f0, f1, th, h, K, nx, ny, b, cnt,
+                                 reach, vmax, A, dt, iters)  # fmt: skip
+                    ox = px + hi * (bx - px)
+                    oy = py + hi * (by - py)
+                    found = True
+                    break
+                infeas[e, i] = not found
+                if not (np.isfinite(ox) and np.isfinite(oy)):  # a non-finite proposal
+                    ox, oy = ax[1], ay[1]
+                ox = min(max(ox, -tau_max), tau_max)
+                oy = min(max(oy, -tau_max), tau_max)
+                out[e, i, 0] = ox
+                out[e, i, 1] = oy
+                corr[e, i] = np.sqrt((ox - px) ** 2 + (oy - py) ** 2) / tau_max
+
+    _filter_parallel = numba.njit(parallel=True, **_opts)(_filter_py)
+    _filter_serial = numba.njit(**_opts)(_fast._serial_copy(_filter_py))
+
+
+def _as3(a: Any, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 3:
+        raise ValueError(f"{name} must have shape (E, n, m), got {arr.shape}")
+    return arr
 
 
 def make_safety_filter(
@@ -30,10 +577,20 @@ def make_safety_filter(
     substeps: int,
     R: float | None,
     r: float | None,
-) -> Any:
+) -> SafetyFilter | None:
+    """The ``safety_filter=`` option: ``False``/``None`` → ``None``; ``True`` → defaults; a dict →
+    :class:`SafetyParams` (``ValueError`` naming ``safety_filter.<key>`` otherwise)."""
     if option is False or option is None:
         return None
-    raise ValueError("safety_filter is not implemented yet")
+    p = _parse(option)
+    if R is None or r is None:
+        raise ValueError(
+            "safety_filter needs a safety radius and a sensing radius: the scenario has "
+            f"R={R}, r={r}; set sensing_radius and safety_radius"
+        )
+    if not R > r > 0:
+        raise ValueError(f"safety_filter needs R > r > 0, got R={R}, r={r}")
+    return SafetyFilter(p, model=model, tau_max=tau_max, dt=dt, substeps=substeps, R=R, r=r)
 
 
-__all__ = ["FilterResult", "make_safety_filter"]
+__all__ = ["FilterResult", "SafetyFilter", "SafetyParams", "box_deceleration", "make_safety_filter"]
