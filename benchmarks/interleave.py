@@ -6,7 +6,8 @@ worktree of an earlier commit) and of this tree, alternating run by run, medians
 
 Each run calls each tree's own ``throughput.py --quick --json -`` (its subprocesses import that
 tree's code), so the machine's drift hits both trees alike; timings on a shared machine still
-swing 20–30 % run to run: read the ratio of medians, not one run.
+swing 20–30 % run to run: read the ratio of medians, not one run; the CPU-time rate
+(``cpu_agent_steps_per_s``) is the steadier one on a loaded machine.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 HEAD = Path(__file__).resolve().parents[1]
 
@@ -45,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     trees = {"base": Path(args.base).resolve(), "head": HEAD}
     rates: dict[str, dict[tuple, list[float]]] = {"base": {}, "head": {}}
+    cpu: dict[str, dict[tuple, list[float]]] = {"base": {}, "head": {}}
     records = []
     t0 = time.time()
     for i in range(args.runs):
@@ -54,15 +58,20 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{label}: {r['name']} error {r['error']}", file=sys.stderr)
                     continue
                 rates[label].setdefault(key(r), []).append(r["agent_steps_per_s"])
+                cpu[label].setdefault(key(r), []).append(r.get("cpu_agent_steps_per_s", np.nan))
                 records.append({"tree": label, "run": i, **r})
         print(f"run {i + 1}/{args.runs} done ({time.time() - t0:.0f} s)", file=sys.stderr)
-    print(f"{'row (name, E, threads)':<34}{'base median':>14}{'head median':>14}{'head/base':>11}")
+    print(
+        f"{'row (name, E, threads)':<34}{'base median':>14}{'head median':>14}{'head/base':>11}"
+        f"{'cpu-time head/base':>20}"
+    )
     for k in sorted(rates["head"], key=str):
         b, h = rates["base"].get(k), rates["head"][k]
         if not b:
             continue
         mb, mh = statistics.median(b), statistics.median(h)
-        print(f"{str(k):<34}{mb:>14.4g}{mh:>14.4g}{mh / mb:>11.3f}")
+        cb, ch = statistics.median(cpu["base"][k]), statistics.median(cpu["head"][k])
+        print(f"{str(k):<34}{mb:>14.4g}{mh:>14.4g}{mh / mb:>11.3f}{ch / cb:>20.3f}")
     if args.json:
         Path(args.json).write_text(json.dumps(records, indent=1))
     return 0

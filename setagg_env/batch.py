@@ -340,11 +340,15 @@ class BatchCore:
 
     def _build_pipeline(self, action_map: ActionMap, compiled: bool) -> ActionPipeline:
         filt = None
-        if self.config.safety_filter not in (False, None):
+        option = self.config.safety_filter
+        if option not in (False, None):
             from .safety import make_safety_filter
 
+            if option is True or (isinstance(option, dict) and "backend" not in option):
+                # the filter follows the env's backend unless its own option says otherwise
+                option = {**(option if isinstance(option, dict) else {}), "backend": self.backend}
             filt = make_safety_filter(
-                self.config.safety_filter, model=self.model, tau_max=self.tau_max, dt=self.dt,
+                option, model=self.model, tau_max=self.tau_max, dt=self.dt,
                 substeps=self.substeps, R=self.R, r=self.r,
             )  # fmt: skip
         return ActionPipeline(action_map, self.tau_max, filt, fe.clip_action if compiled else None)

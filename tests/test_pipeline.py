@@ -207,3 +207,34 @@ def test_components_are_injected():
     np.testing.assert_allclose(r1, 2 * r0, rtol=1e-12)
     b.step(a)
     assert b.step(a)[3].all() and not trunc.any()  # truncated after 3 steps, not max_cycles
+
+
+def test_safety_filter_option_in_every_shell():
+    """``safety_filter=True`` reaches the pipeline of every shell and reports per agent."""
+    from setagg_env.vec_env import SetAggVecEnv
+
+    opts = {"scenario": "collision-star", "randomize": True, "safety_filter": True}
+    p = sa.parallel_env(**opts)
+    obs, infos = p.reset(seed=0)
+    assert all(isinstance(i["filter_admissible"], bool) for i in infos.values())
+    _, _, _, _, infos = p.step({a: p.action_space(a).sample() for a in p.agents})
+    assert {"filter_active", "filter_correction", "filter_infeasible", "tau"} <= set(
+        infos["agent_0"]
+    )
+    aec = sa.env(**opts)
+    aec.reset(seed=0)
+    for agent in aec.agent_iter(2 * aec.num_agents):
+        *_, term, trunc, info = aec.last()
+        aec.step(None if term or trunc else aec.action_space(agent).sample())
+    g = gymnasium.make(GYM_ID, **opts)
+    _, info = g.reset(seed=0)
+    _, _, _, _, info = g.step(g.action_space.sample())
+    assert info["filter_active"].shape == (g.unwrapped.n,)
+    v = gymnasium.make_vec(GYM_ID, num_envs=2, vectorization_mode="vector_entry_point", **opts)
+    v.reset(seed=1)
+    v.step(v.action_space.sample())
+    sb3 = SetAggVecEnv(num_envs=2, **opts)
+    sb3.reset()
+    sb3.step_async(np.zeros((sb3.num_envs, 2)))
+    *_, infos = sb3.step_wait()
+    assert all("filter_active" in i for i in infos)
