@@ -321,6 +321,16 @@ class BatchCore:
         self.termination = termination or Termination(
             self.config.terminate_on_collision, self.max_cycles
         )
+        rw, ob = self.reward_fn, self.observation
+        self._fused = (  # the stock components run fused in one compiled call (_post_step)
+            compiled
+            and self.core._fast is not None
+            and type(rw) is Reward
+            and type(ob) is Observation
+            and rw.compiled
+            and ob.compiled
+            and rw.x0_rings is not None
+        )
         E, n, m = self.num_envs, self.n, self.m
         self._no_ccd = np.full((E, n), np.inf)  # min_d without a radius r
         self.q = np.zeros((E, n, m))
@@ -328,6 +338,7 @@ class BatchCore:
         self.t = np.zeros(E)
         self.steps = np.zeros(E, dtype=np.int64)
         self.started = np.zeros(E, dtype=bool)  # reset() since construction
+        self._all_started = False  # every env started (the per-step check without numpy)
         self.q_start = np.zeros((E, n, m))  # each episode's initial state
         self.qd_start = np.zeros((E, n, m))
         self.shift = np.zeros((E, 1, m))
@@ -495,8 +506,9 @@ class BatchCore:
         Returns ``obs (E, n, d) float32, reward (E, n), terminated (E,), truncated (E,), info``.
         ``checked=True``: ``action`` is already a finite float64 array of that shape (the
         PettingZoo env validates its action dict itself)."""
-        if not self.started.all():
+        if not self._all_started and not self.started.all():
             raise RuntimeError("step() before reset(): call reset() first")
+        self._all_started = True
         a = action if checked else check_action(action, self.q.shape)
         A = self.adjacency()
         applied = self.pipeline(a, self.q, self.qd, lambda: self.action_context(A))
@@ -562,16 +574,7 @@ class BatchCore:
         q, qd = self.q, self.qd
         A_new = self.adjacency()
         fp, rw, ob = self.core._fast, self.reward_fn, self.observation
-        fused = (
-            self._fast_env
-            and fp is not None
-            and type(rw) is Reward
-            and type(ob) is Observation
-            and rw.compiled
-            and ob.compiled
-            and rw.x0_rings is not None
-        )
-        if not fused:
+        if not self._fused:
             off = self.offset(q)
             obs = ob(q, qd, off, A_new)
             reward, info = self.reward(u, A, min_d, off=off)

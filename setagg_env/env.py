@@ -138,10 +138,7 @@ class SetAggregationEnv(ParallelEnv):
         # one tolist() per key: Python bool/int/float per agent (or one per env), then rows
         n = self.batch.n
         keys = list(info) + ["t"]
-        cols = [
-            v[0].tolist() if v.ndim == 2 else list(v[0]) if v.ndim == 3 else [v[0].item()] * n
-            for v in info.values()
-        ]
+        cols = [v[0].tolist() if v.ndim >= 2 else [v[0].item()] * n for v in info.values()]
         cols.append([float(self.batch.t[0])] * n)
         rows = list(zip(*cols))
         rews = rew[0].tolist()

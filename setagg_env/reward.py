@@ -163,7 +163,7 @@ class Reward:
         return rew, info
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Termination:
     """Episode end: termination on divergence (and on a collision with
     ``terminate_on_collision``), truncation after ``max_cycles`` control periods."""
