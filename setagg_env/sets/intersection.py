@@ -35,6 +35,13 @@ from .kernels import _norm
 # --------------------------------------------------------------------------------------------
 
 
+def _set_list(sets: Iterable[Set] | AgentSets) -> list[Set]:
+    """The sets of an :class:`AgentSets` (or any iterable of sets) as a list."""
+    from .agent_sets import AgentSets  # (it imports this module)
+
+    return list(sets.sets if isinstance(sets, AgentSets) else sets)
+
+
 def _dykstra(
     x: np.ndarray, parts: Sequence[Set], tol: float, max_iter: int
 ) -> tuple[np.ndarray, int]:
@@ -86,9 +93,7 @@ class Intersection(ConvexSet):
     _type = "intersection"
 
     def __init__(self, sets: Iterable[Set] | AgentSets):
-        from .agent_sets import AgentSets  # (it imports this module)
-
-        sets = list(sets.sets if isinstance(sets, AgentSets) else sets)
+        sets = _set_list(sets)
         if not sets:
             raise ValueError("sets must be a non-empty sequence of sets, got []")
         for i, s in enumerate(sets):
@@ -295,9 +300,7 @@ def check_assumption1(sets: Iterable[Set] | AgentSets) -> Intersection:
     Raises ``ValueError`` naming the offending agent (non-convex), a minimal subset of sets
     with empty intersection (a pair when one exists), or the unboundedness of X_0.
     """
-    from .agent_sets import AgentSets  # (it imports this module)
-
-    sets = list(sets.sets if isinstance(sets, AgentSets) else sets)
+    sets = _set_list(sets)
     for i, s in enumerate(sets):
         if not isinstance(s, Set):
             raise ValueError(f"sets[{i}] must be a Set, got {s!r}")
@@ -347,9 +350,7 @@ def regularity_constant(
     A lower bound on the true rho.
     """
     samples = positive_int("samples", samples)
-    from .agent_sets import AgentSets  # (it imports this module)
-
-    sets = list(sets.sets if isinstance(sets, AgentSets) else sets)
+    sets = _set_list(sets)
     X0 = check_assumption1(sets)
     with warnings.catch_warnings():  # near-tangent sets: Dykstra is slow, ratios still bounds
         warnings.simplefilter("ignore", RuntimeWarning)
