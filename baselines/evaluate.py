@@ -23,9 +23,21 @@ from typing import Any
 import numpy as np
 
 from setagg_env import metrics as mt
+from setagg_env.actions import context_from_core, make_action_map
 from setagg_env.batch import BatchCore, EnvConfig
+from setagg_env.formatting import fmt, json_clean
+from setagg_env.options import parse_options
 
-from .policies import ExpertPolicy, Policy, RandomPolicy, SB3Policy, ZeroPolicy
+from .policies import (
+    ExpertPolicy,
+    Policy,
+    RandomPolicy,
+    SB3Policy,
+    ZeroPolicy,
+    expert_from_params,
+    model_config,
+    parse_policy_spec,
+)
 
 #: Disjoint seed ranges: training episodes, validation (checkpoint selection), test (reported).
 SEED_SPLITS = {"train": 0, "validation": 1_000_000, "test": 2_000_000}
@@ -76,9 +88,57 @@ class EpisodeBatch:
         }
 
 
+def native_action() -> bool:
+    """Whether the env core applies the ``action=`` option itself (the action pipeline)."""
+    from dataclasses import fields
+
+    return "action" in {f.name for f in fields(EnvConfig)}
+
+
+def make_core(env_options: dict[str, Any], num_envs: int = 1) -> BatchCore:
+    """A :class:`BatchCore` for ``env_options`` whose ``action_map`` is the ``action=`` option's
+    (built here, and applied by :func:`step_core`, where the core does not take the option)."""
+    opts = dict(env_options)
+    if native_action():
+        return BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
+    spec = opts.pop("action", None)
+    b = BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
+    b.action_map = make_action_map(spec, b.scenario)
+    return b
+
+
+def step_core(b: BatchCore, action: np.ndarray):
+    """``b.step`` with the policy's output mapped to torque by ``b.action_map`` (proposal →
+    clip → held for ``dt``); ``info["tau"]`` is the applied torque."""
+    amap = getattr(b, "action_map", None)
+    if native_action() or amap is None or amap.is_torque:
+        out = b.step(action)
+        info = out[-1]
+        if "tau" not in info:
+            info["tau"] = b.tau_max * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return out
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != b.q.shape or not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be a finite array of shape {b.q.shape}, got {a.shape}")
+    prop = amap.torque(a, context_from_core(b)) / b.tau_max
+    out = b.step(prop)
+    out[-1]["tau"] = b.tau_max * np.clip(prop, -1.0, 1.0)
+    return out
+
+
+def policy_env_options(policy: Policy, env_options: dict[str, Any]) -> dict[str, Any]:
+    """The env options a policy runs under: its own ``env_action`` (analytic laws act in the
+    torque space, a learned model in the space it was trained in) over ``env_options``."""
+    act = getattr(policy, "env_action", None)
+    if act is None:
+        return env_options
+    return {**env_options, "action": act}
+
+
 def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) -> EpisodeBatch:
-    """Roll ``policy`` out on one env per seed, all at once; each episode runs to its horizon."""
-    b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+    """Roll ``policy`` out on one env per seed, all at once; each episode runs to its horizon.
+    Energy is ``Σ_t Σ_i ‖τ_i‖² dt`` of the applied (clipped) torque."""
+    b = make_core(policy_env_options(policy, env_options), num_envs=len(seeds))
     b.reset(seeds=list(seeds))
     policy.reset(seeds[0])
     E = b.num_envs
@@ -99,10 +159,9 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     while alive.any():
         act = policy.act_batch(obs)
         act = np.where(alive[:, None, None], act, 0.0)
-        obs, rew, term, trunc, info = b.step(act)
+        obs, rew, term, trunc, info = step_core(b, act)
         steps += 1
-        a = np.clip(act, -1, 1)
-        energy += np.where(alive, ((b.tau_max * a) ** 2).sum((-1, -2)), 0.0) * b.dt
+        energy += np.where(alive, (info["tau"] ** 2).sum((-1, -2)), 0.0) * b.dt
         ret += np.where(alive, rew.mean(-1), 0.0)
         col = info["collided"].any(-1) & alive
         collisions += col
@@ -139,62 +198,158 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
 
 # ---------------------------------------------------------------------------------- policies
 
+K_GRID = (0.5, 1.0, 2.0, 3.0, 5.0)
+GAIN_GRID = (1.0, 2.0, 4.0, 8.0)
+
+
+def front_laws(env_options: dict[str, Any]) -> list[str]:
+    """The laws applicable to a scenario: control3 where the scenario's law avoids collisions,
+    else control1 and control2 (the arm's model-free and model-based laws)."""
+    b = make_core({**env_options, "action": "torque"}, 1)
+    if b.law is not None and b.law.avoids_collisions:
+        return [b.law.name]
+    return ["control1", "control2"]
+
+
+def rank_key(s: dict[str, float]) -> tuple[float, float]:
+    """The tuned expert's (and checkpoint selection's) order: success, then time to ε."""
+    t = s["time_to_eps_mean"]
+    return (s["success_rate"], -(t if np.isfinite(t) else 1e9))
+
+
+def analytic_front(
+    env_options: dict[str, Any],
+    seeds: list[int],
+    laws: list[str] | None = None,
+    k_grid=K_GRID,
+    gain_grid=GAIN_GRID,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Every applicable law over ``k × position_gain`` on the same ``seeds`` (torque action
+    space): rows ``{"law", "k", "position_gain", "spec", **summary}``."""
+    env = make_core({**env_options, "action": "torque"}, 1)
+    rows = []
+    for law in laws or front_laws(env_options):
+        for k in k_grid:
+            for g in gain_grid:
+                pol = expert_from_params(env, {"law": law, "k": k, "position_gain": g})
+                pol.env_action = "torque"
+                s = run_episodes(pol, seeds, env_options).summary()
+                rows.append({"law": law, "k": k, "position_gain": g, "spec": pol.label(), **s})
+                if progress:
+                    print(
+                        f"  {pol.label():45s} success {s['success_rate']:.2f}  time to eps "
+                        f"{fmt(s['time_to_eps_mean'])} s  energy {fmt(s['energy_mean'])}",
+                        flush=True,
+                    )
+    return rows
+
+
+def pareto(rows: list[dict[str, Any]], min_success: float = 0.0) -> list[dict[str, Any]]:
+    """The rows with success ≥ ``min_success`` that no other such row of success ≥ their own
+    beats in both time to ε and energy (the front), sorted by energy."""
+    ok = [
+        r for r in rows if r["success_rate"] >= min_success and np.isfinite(r["time_to_eps_mean"])
+    ]
+    front = [
+        r
+        for r in ok
+        if not any(
+            o["success_rate"] >= r["success_rate"]
+            and o["time_to_eps_mean"] <= r["time_to_eps_mean"]
+            and o["energy_mean"] <= r["energy_mean"]
+            and (o["time_to_eps_mean"], o["energy_mean"])
+            != (r["time_to_eps_mean"], r["energy_mean"])
+            for o in ok
+        )
+    ]
+    return sorted(front, key=lambda r: r["energy_mean"])
+
+
+def beats_front(
+    s: dict[str, float], rows: list[dict[str, Any]], margin: float = 1.2
+) -> dict[str, Any]:
+    """The target test: every grid row with success ≥ the policy's is ≥ ``margin``× slower to ε
+    or uses ≥ ``margin``× its energy. Returns ``{"beats", "worst", "factor"}``: ``factor`` is the
+    largest margin the policy achieves against every such row (≥ ``margin`` means it beats
+    the front), ``worst`` the row that limits it."""
+    t, e = s["time_to_eps_mean"], s["energy_mean"]
+    rivals = [
+        r
+        for r in rows
+        if r["success_rate"] >= s["success_rate"] and np.isfinite(r["time_to_eps_mean"])
+    ]
+    if not np.isfinite(t) or s["success_rate"] == 0:
+        return {"beats": False, "factor": 0.0, "worst": None, "rivals": len(rivals)}
+    worst, factor = None, float("inf")
+    for r in rivals:
+        f = max(r["time_to_eps_mean"] / t, r["energy_mean"] / e)
+        if f < factor:
+            worst, factor = r, f
+    return {
+        "beats": bool(factor >= margin),
+        "factor": factor,
+        "worst": worst,
+        "rivals": len(rivals),
+    }
+
 
 def tune_expert(
     env_options: dict[str, Any],
     seeds: list[int],
-    k_grid=(0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
-    gain_grid=(0.5, 1.0, 1.5, 2.0, 3.0, 4.0),
+    validation_seeds: list[int] | None = None,
+    laws: list[str] | None = None,
+    k_grid=K_GRID,
+    gain_grid=GAIN_GRID,
 ) -> tuple[ExpertPolicy, dict[str, Any]]:
-    """The honest opponent: the scenario's law with its damping ``k`` and one common gain on
-    the position terms picked by grid search on training ``seeds`` under the same torque bound.
-    Ranked by success rate, then time to ε."""
-    from dataclasses import replace
-
-    env = _BatchHolder(env_options)
-    best, best_key, table = None, None, []
-    for k in k_grid:
-        for g in gain_grid:
-            pol = ExpertPolicy(env, law=replace(env.batch.law, k=k), position_gain=g)
-            s = run_episodes(pol, seeds, env_options).summary()
-            t = s["time_to_eps_mean"]
-            key = (s["success_rate"], -(t if np.isfinite(t) else 1e9))
-            table.append({"k": k, "position_gain": g, **s})
-            if best_key is None or key > best_key:
-                best, best_key = pol, key
-    assert best is not None
-    best.name = "tuned-expert"
-    return best, {"k": best.law.k, "position_gain": best.position_gain, "grid": table}
-
-
-class _BatchHolder:
-    def __init__(self, env_options: dict[str, Any]) -> None:
-        self.batch = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
+    """The honest opponent: the best point of the analytic front (every applicable law over
+    ``k × position_gain``, same torque bound) on training ``seeds``, ranked by success rate,
+    then time to ε; its validation-seed summary is reported beside it."""
+    rows = analytic_front(env_options, seeds, laws, k_grid, gain_grid)
+    best = max(rows, key=rank_key)
+    env = make_core({**env_options, "action": "torque"}, 1)
+    pol = expert_from_params(env, {k: best[k] for k in ("law", "k", "position_gain")})
+    pol.env_action = "torque"
+    pol.name = "tuned-expert"
+    info: dict[str, Any] = {k: best[k] for k in ("law", "k", "position_gain", "spec")}
+    info["train"] = {k: v for k, v in best.items() if k not in info}
+    if validation_seeds:
+        info["validation"] = run_episodes(pol, validation_seeds, env_options).summary()
+    info["grid"] = rows
+    return pol, info
 
 
 def make_policy(
     spec: str, env_options: dict[str, Any], tune_seeds: list[int] | None = None
 ) -> Policy:
-    """``expert``, ``tuned-expert``, ``zero``, ``random``, a ``.zip`` SB3 model (``residual:PATH``
-    for a residual one) or an RLlib checkpoint directory."""
-    holder = _BatchHolder(env_options)
-    if spec == "expert":
-        return ExpertPolicy(holder)
+    """A policy from its spec: ``expert`` (optionally ``expert:law=control2,k=2,position_gain=4``,
+    any law with any gains), ``tuned-expert``, ``zero``, ``random``, an SB3 model (``.zip`` or a
+    model folder with ``vecnormalize.pkl`` and ``config.yaml``) or an RLlib checkpoint folder.
+    Analytic policies act in the torque space; a model in the action space of its config."""
+    name, params = parse_policy_spec(spec)
+    holder = make_core({**env_options, "action": "torque"}, 1)
+    if name == "expert":
+        pol = expert_from_params(holder, params)
+        pol.name = pol.label() if params else "expert"
+        pol.env_action = "torque"
+        return pol
+    if params:
+        raise ValueError(f"policy {name!r} takes no parameters (only expert:key=value,...)")
     if spec == "tuned-expert":
-        return tune_expert(env_options, tune_seeds or split_seeds("train", 20))[0]
-    if spec == "zero":
-        return ZeroPolicy(holder)
-    if spec == "random":
-        return RandomPolicy(holder, seed=0)
-    residual = spec.startswith("residual:")
-    path = spec.split(":", 1)[1] if residual else spec
-    p = Path(path)
-    if p.suffix == ".zip" and p.is_file():
-        cfg = p.with_name("config.json")
-        if cfg.is_file() and json.loads(cfg.read_text()).get("residual"):
-            residual = True
-        pol = SB3Policy(str(p), env=holder, residual=residual)
-        pol.name = ("residual:" if residual else "") + p.parent.name + "/" + p.stem
+        seeds = tune_seeds or split_seeds("train", 20)
+        return tune_expert(env_options, seeds)[0]
+    if spec in ("zero", "random"):  # no torque / uniform torques, whatever the env's map
+        pol = ZeroPolicy(holder) if spec == "zero" else RandomPolicy(holder, seed=0)
+        pol.env_action = "torque"
+        return pol
+    p = Path(spec)
+    if (p.suffix == ".zip" and p.is_file()) or (
+        p.is_dir() and ((p / "model.zip").is_file() or (p / "best_model.zip").is_file())
+    ):
+        pol = SB3Policy(str(p))
+        cfg = model_config(p) or {}
+        pol.env_action = (cfg.get("env") or {}).get("action", env_options.get("action"))
+        pol.name = p.parent.name + "/" + p.stem if not p.is_dir() or p.name == "best" else p.name
         return pol
     if p.is_dir():
         from .rllib_policy import is_rllib_checkpoint
@@ -209,10 +364,14 @@ def make_policy(
                     f"policy {spec!r} is an RLlib checkpoint: install the 'rllib' extra"
                 ) from exc
             pol.name = "rllib:" + (p.parent.name if p.name == "checkpoint" else p.name)
+            run = p.parent if p.name == "checkpoint" else p
+            if (run / "config.json").is_file():  # the action space it was trained in
+                opts = json.loads((run / "config.json").read_text()).get("env_options") or {}
+                pol.env_action = opts.get("action", env_options.get("action"))
             return pol
     raise ValueError(
-        f"policy must be expert, tuned-expert, zero, random, a .zip SB3 model or an RLlib "
-        f"checkpoint directory, got {spec!r}"
+        "policy must be expert (or expert:law=L,k=K,position_gain=G), tuned-expert, zero, "
+        f"random, an SB3 .zip or model folder, or an RLlib checkpoint directory, got {spec!r}"
     )
 
 
@@ -240,7 +399,7 @@ def write_table(results: dict[str, dict[str, float]], out: Path, header: str) ->
         "|---" * (len(COLUMNS) + 1) + "|",
     ]
     for name, s in results.items():
-        lines.append(f"| {name} | " + " | ".join(_fmt(s[k]) for k, _ in COLUMNS) + " |")
+        lines.append(f"| {name} | " + " | ".join(fmt(s[k]) for k, _ in COLUMNS) + " |")
     md = "\n".join(lines) + "\n"
     (out / "results.md").write_text(md)
     with open(out / "results.csv", "w", newline="") as f:
@@ -248,26 +407,8 @@ def write_table(results: dict[str, dict[str, float]], out: Path, header: str) ->
         w.writerow(["policy", *[k for k, _ in COLUMNS]])
         for name, s in results.items():
             w.writerow([name, *[s[k] for k, _ in COLUMNS]])
-    (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
+    (out / "results.json").write_text(json.dumps(json_clean(results), indent=2))
     return md
-
-
-def _fmt(v: float) -> str:
-    if v is None or not np.isfinite(v):
-        return "–"
-    return f"{v:.3g}"
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def plot_results(
@@ -275,56 +416,94 @@ def plot_results(
     batches: dict[str, EpisodeBatch],
     env_options: dict[str, Any],
     out: Path,
+    title: str = "",
+    seed0: int | None = None,
 ) -> list[Path]:
-    """Bar charts of the metrics side by side, and each policy's trajectory on episode 0."""
+    """``metrics.png``: the metrics side by side (log scales where values span decades; a
+    time to ε never reached reads "not reached"); ``trajectories.png``: each policy's joint
+    trajectories on episode 0 with X₀ (zoomed in where the trajectories dwarf it)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(results)
-    keys = [
-        "success_rate",
-        "final_dist_mean",
-        "time_to_eps_mean",
-        "min_pair_dist",
-        "energy_mean",
-        "return_mean",
+    panels = [
+        ("success_rate", "success rate", False),
+        ("final_dist_mean", "final distance to X₀ [rad]", True),
+        ("time_to_eps_mean", "time to ε [s]", False),
+        ("min_pair_dist", "smallest pair distance [rad]", True),
+        ("energy_mean", "energy Σ‖τ‖²dt [N²·m²·s]", True),
+        ("return_mean", "return (mean over agents)", False),
     ]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
-    for ax, k in zip(axes.ravel(), keys):
-        vals = [results[nm][k] if np.isfinite(results[nm][k]) else 0.0 for nm in names]
-        ax.bar(range(len(names)), vals, color=[f"C{i}" for i in range(len(names))])
-        ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
-        ax.set_title(dict(COLUMNS).get(k, k))
-        if k in ("final_dist_mean",):
+    colors = [plt.cm.tab10(i % 10) for i in range(len(names))]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
+    for ax, (k, lab, log) in zip(axes.ravel(), panels):
+        vals = np.array([results[nm][k] for nm in names], dtype=float)
+        fin = np.isfinite(vals) & ((not log) | (vals > 0))
+        ax.bar(np.flatnonzero(fin), vals[fin], color=[c for c, f in zip(colors, fin) if f])
+        if log and fin.any():
             ax.set_yscale("log")
+        if k == "return_mean" and fin.any() and np.nanmin(vals) < 0 < -np.nanmin(vals) / 1e3:
+            ax.set_yscale("symlog", linthresh=max(1.0, np.nanmax(np.abs(vals)) * 1e-3))
+        if log and fin.any():
+            ax.yaxis.set_minor_formatter(plt.NullFormatter())
+        for i in np.flatnonzero(~fin):
+            txt = "not reached" if k == "time_to_eps_mean" else "0" if vals[i] == 0 else "n/a"
+            ax.text(i, 0.5, txt, transform=ax.get_xaxis_transform(), ha="center", va="center",
+                    rotation=90, fontsize=8, color="0.3")  # fmt: skip
+        ticks = [nm.replace(":", ":\n").replace(",", ", ") for nm in names]
+        ax.set_xticks(range(len(names)), ticks, rotation=30, ha="right", fontsize=7.5)
+        ax.set_xlim(-0.6, len(names) - 0.4)
+        ax.set_title(lab, fontsize=10)
+        ax.grid(axis="y", alpha=0.3, which="both")
+    fig.suptitle(title or "evaluation", fontsize=10)
     fig.tight_layout()
     p1 = out / "metrics.png"
     fig.savefig(p1, dpi=110)
     plt.close(fig)
 
-    b = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
+    b = make_core(env_options, 1)
     x0 = b.x0
-    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False)
     for ax, nm in zip(axes[0], names):
         tr = batches[nm].traj
         if tr.shape[-1] == 2:
+            o = None
             if hasattr(x0, "outline"):
-                o = x0.outline()
-                o = o + batches[nm].shift0  # X0 moved with episode 0's sets
-                ax.fill(
-                    o[:, 0],
-                    o[:, 1],
-                    color="tab:green",
-                    alpha=0.3,
-                    label="X0",
-                )
-            for i in range(tr.shape[1]):
-                ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8)
-                ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=4)
+                o = x0.outline() + batches[nm].shift0  # X0 moved with episode 0's sets
+            n = tr.shape[1]
+            cmap = plt.cm.tab10 if n <= 10 else plt.cm.tab20
+            for i in range(n):
+                c = cmap(i % cmap.N)
+                ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.9, color=c)
+                ax.plot(tr[0, i, 0], tr[0, i, 1], "x", ms=5, color=c)
+                ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=6, color=c, mec="k", zorder=4)
+            if o is not None:
+                ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35, zorder=3, label="X₀")
+                ax.plot(o[:, 0], o[:, 1], color="darkgreen", lw=1.5, zorder=3)
+                span = np.ptp(tr.reshape(-1, 2), axis=0).max()
+                size = max(np.ptp(o, axis=0).max(), 1e-9)
+                if span > 15 * size:  # X0 would vanish: an inset around it
+                    ins = ax.inset_axes([0.62, 0.62, 0.36, 0.36])
+                    ins.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35)
+                    for i in range(n):
+                        ins.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8, color=cmap(i % cmap.N))
+                    c0 = o.mean(0)
+                    ins.set_xlim(c0[0] - 1.5 * size, c0[0] + 1.5 * size)
+                    ins.set_ylim(c0[1] - 1.5 * size, c0[1] + 1.5 * size)
+                    ins.set_title("near X₀", fontsize=7)
+                    ins.tick_params(labelsize=6)
             ax.set_aspect("equal", "datalim")
-        ax.set_title(f"{nm}\nsuccess {results[nm]['success_rate']:.2f}", fontsize=9)
+            ax.set_xlabel("q₁ [rad]")
+            ax.set_ylabel("q₂ [rad]")
+            ax.legend(loc="lower left", fontsize=7)
+        ep = f"episode 0 (seed {seed0})" if seed0 is not None else "episode 0"
+        ax.set_title(
+            f"{nm}\n{ep}; success over all episodes {results[nm]['success_rate']:.2f}\n"
+            "× start, ● end",
+            fontsize=8,
+        )
     fig.tight_layout()
     p2 = out / "trajectories.png"
     fig.savefig(p2, dpi=110)
@@ -362,28 +541,27 @@ def evaluate(
             results[name]["k"] = pol.law.k
             results[name]["position_gain"] = pol.position_gain
     if out is not None:
-        b = BatchCore(EnvConfig.from_options(**env_options), num_envs=1)
+        b = make_core(env_options, 1)
         header = (
             f"Scenario `{b.scenario.name}`, {episodes} {split} episodes (seeds {seeds[0]}…{seeds[-1]}), "
             f"eps = {b.eps}, tau_max = {b.tau_max}, dt = {b.dt}, horizon = {b.max_cycles * b.dt:g} s, "
             f"randomize = {env_options.get('randomize', False)}"
         )
         md = write_table(results, out, header)
-        plot_results(results, batches, env_options, out)
+        ttl = header.replace("`", "").replace(", eps = ", "\neps = ")
+        plot_results(results, batches, env_options, out, title=ttl, seed0=seeds[0])
         print(md)
     return results
 
 
-def _parse_options(items: list[str]) -> dict[str, Any]:
-    import yaml
+def one_thread() -> None:
+    """Torch on one thread: evaluation runs small batches, where threads only contend."""
+    try:
+        import torch
 
-    out: dict[str, Any] = {}
-    for it in items:
-        if "=" not in it:
-            raise ValueError(f"--option must be key=value, got {it!r}")
-        k, v = it.split("=", 1)
-        out[k] = yaml.safe_load(v)
-    return out
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -421,6 +599,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", default="runs/eval", help="output folder for tables and figures")
     args = ap.parse_args(argv)
+    one_thread()
     try:
         env_options: dict[str, Any] = {}
         if args.config:
@@ -430,8 +609,8 @@ def main(argv: list[str] | None = None) -> int:
         env_options["scenario"] = args.scenario or env_options.get("scenario", "fixed")
         if args.randomize:
             env_options.setdefault("randomize", True)
-        env_options.update(_parse_options(args.option))
-        EnvConfig.from_options(**env_options)
+        env_options.update(parse_options(args.option))
+        make_core(env_options, 1)  # validate the options (action= included) up front
         evaluate(
             args.policy or ["expert", "zero", "random"],
             env_options,

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from baselines.evaluate import make_core
 from baselines.policies import ExpertPolicy
-from setagg_env.batch import BatchCore, EnvConfig
 
 
 def collect_demos(
@@ -17,13 +17,13 @@ def collect_demos(
 ) -> dict[str, np.ndarray]:
     """Expert rollouts on one env per seed (all at once): flattened ``obs (N, d)``,
     ``act (N, m)`` (normalized) and discounted returns ``ret (N,)`` per agent."""
-    b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+    b = make_core({**env_options, "action": "torque"}, num_envs=len(seeds))
     b.reset(seeds=list(seeds))
     expert = ExpertPolicy(b)
     obs_l, act_l, rew_l = [], [], []
     obs = b.observe()
     for _ in range(b.max_cycles):
-        act = expert.act_batch(obs)
+        act = np.clip(expert.act_batch(obs), -1.0, 1.0)  # the raw proposal, clipped as applied
         obs_l.append(obs)
         act_l.append(act)
         obs, rew, term, trunc, _ = b.step(act)
@@ -139,14 +139,14 @@ def dagger(
     data = {k: v for k, v in demos.items() if k in ("obs", "act")}
     rng = np.random.default_rng(seed)
     for r in range(rounds):
-        b = BatchCore(EnvConfig.from_options(**env_options), num_envs=len(seeds))
+        b = make_core({**env_options, "action": "torque"}, num_envs=len(seeds))
         b.reset(seeds=[s + 7919 * r for s in seeds])
         student = SB3Policy(model)
         obs = b.observe()
         new_o, new_a = [], []
         for _ in range(b.max_cycles):
             new_o.append(obs.reshape(-1, obs.shape[-1]))
-            new_a.append(teacher.act_batch(obs).reshape(-1, b.m))
+            new_a.append(np.clip(teacher.act_batch(obs), -1.0, 1.0).reshape(-1, b.m))
             obs, _, term, trunc, _ = b.step(student.act_batch(obs))
             if np.all(term | trunc):
                 break
