@@ -135,7 +135,7 @@ class ExpertPolicy(Policy):
 
     def tau_batch(self, obs: np.ndarray, law: ctl.Law | None = None, position_gain=None):
         """Torque ``(..., m)`` of the law (default this expert's) from observations ``(..., d)``;
-        the position gain scales the offset and the neighbour weights (SPEC §4's terms)."""
+        the position gain scales the offset and the neighbour weights (spec §4's terms)."""
         law = self.law if law is None else law
         g = self.position_gain if position_gain is None else position_gain
         f = self.layout.decode(obs)

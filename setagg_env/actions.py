@@ -66,7 +66,7 @@ class _LawMap(ActionMap):
     law: ctl.Law
 
     def _terms(self, ctx: ActionContext) -> tuple[Any, Any, Any, Any]:
-        """Disagreement, avoidance, ``M`` and ``C q̇`` of every agent (the law's terms, SPEC §4);
+        """Disagreement, avoidance, ``M`` and ``C q̇`` of every agent (the law's terms, spec §4);
         each agent's terms use only its own state and its neighbours' (sensed agents')."""
         law = self.law
         disagree = ctl.disagreement(ctx.q, ctx.A)

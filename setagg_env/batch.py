@@ -224,8 +224,7 @@ def _check_scenario(sc: Scenario, law: Any, rz: Randomization | None, r: float |
     sets = list(sc.sets) if sc.sets.all_convex else list(sc.sets.convex_hulls())
     st.check_assumption1(sets)
     if law is not None and (rz is None or rz.graph is None):
-        theorem = {"control1": "Theorem 1", "control2": "Theorem 2", "control3": "Theorem 3"}
-        name = theorem.get(law.name, law.name) if sc.graph.is_fixed else "Theorem 2"
+        name = (law.theorem or law.name) if sc.graph.is_fixed else ctl.ModelBased.theorem
         gr.check_connectivity(sc.graph, name, horizon=sc.t_final)
     if law is None or not law.avoids_collisions or r is None:
         return

@@ -1,4 +1,4 @@
-"""The paper's control laws as pure batched functions (SPEC §4).
+"""The paper's control laws as pure batched functions (spec §4).
 
 Every law is one function of four *terms* — own velocity ``qd``, set offset
 ``e = q − P_X(q)``, disagreement ``Σ_j a_ij (q_i − q_j)`` and avoidance
@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._validate import positive
+from ._validate import law_args, positive
 
 # ---------------------------------------------------------------------------- terms
 
@@ -133,6 +133,8 @@ class Law:
 
     k: float = 1.0
     name: ClassVar[str] = "law"
+    #: the result that guarantees the law (spec §4); the one source of the law → theorem map
+    theorem: ClassVar[str] = ""
     equation: ClassVar[str] = ""
     needs_model: ClassVar[bool] = False
     avoids_collisions: ClassVar[bool] = False
@@ -155,7 +157,9 @@ class Law:
     def __call__(
         self, q: np.ndarray, qd: np.ndarray, offset: np.ndarray, A: np.ndarray, model: Any = None
     ) -> np.ndarray:
-        """``τ`` for every agent from the full state ``(..., n, m)``."""
+        """``τ`` for every agent from the full state ``(..., n, m)`` (shapes checked, values
+        not: NaN in, NaN out, spec §7)."""
+        law_args(q, qd, offset, A)
         avoid = self.avoid_full(q) if self.avoids_collisions else None
         M = Cqd = None
         if self.needs_model:
@@ -175,7 +179,7 @@ class Law:
         M: np.ndarray | None = None,
         Cqd: np.ndarray | None = None,
     ) -> np.ndarray:
-        """``τ_i`` from agent i's own data only (SPEC §6): ``qd, offset (..., m)``, neighbour slots
+        """``τ_i`` from agent i's own data only (spec §6): ``qd, offset (..., m)``, neighbour slots
         ``rel_nbr (..., K, m)``, ``w_nbr (..., K)``, sensed slots ``rel_sensed (..., S, m)``."""
         avoid = None
         if self.avoids_collisions:
@@ -194,6 +198,7 @@ class SetAggregation(Law):
     """control1: ``τ_i = −k q̇_i − (q_i − P_Xi(q_i)) − Σ_j a_ij (q_i − q_j)`` (Theorem 1)."""
 
     name: ClassVar[str] = "control1"
+    theorem: ClassVar[str] = "Theorem 1"
     equation: ClassVar[str] = "tau_i = -k qd_i - (q_i - P_Xi(q_i)) - sum_j a_ij (q_i - q_j)"
 
     def from_terms_gains(
@@ -211,6 +216,7 @@ class ModelBased(Law):
 
     k: float = 5.0
     name: ClassVar[str] = "control2"
+    theorem: ClassVar[str] = "Theorem 2"
     equation: ClassVar[str] = (
         "tau_i = C_i qd_i - M_i [k qd_i + (q_i - P_Xi(q_i)) + sum_j a_ij(t)(q_i - q_j)]"
     )
@@ -249,6 +255,7 @@ class CollisionAvoiding(Law):
     R: float = 2.0
     r: float = 0.2
     name: ClassVar[str] = "control3"
+    theorem: ClassVar[str] = "Theorem 3"
     equation: ClassVar[str] = (
         "tau_i = -k qd_i - (q_i - P_Xi(q_i)) - sum_j a_ij (q_i - q_j) - sum_{j!=i} dV_ij/dq_i"
     )

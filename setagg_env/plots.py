@@ -49,7 +49,6 @@ PAPER_FIGURES: dict[str, dict[str, int]] = {
     },
     "collision-switching": {"snapshots": 23, "velocities": 24},
 }
-_THEOREM = {"control1": "Theorem 1", "control2": "Theorem 2", "control3": "Theorem 3"}
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -123,7 +122,7 @@ def _colors(n: int) -> np.ndarray:
 def _label(roll: Any) -> str:
     sc = roll.scenario
     law = roll.law.name
-    thm = _THEOREM.get(law, law)
+    thm = roll.law.theorem or law
     if not sc.sets.all_convex:
         thm += " n/a: non-convex sets"
     elif law == "control3" and not getattr(sc.graph, "is_fixed", True):
@@ -449,7 +448,7 @@ def lyapunov(roll: Any, path: str | Path, max_points: int = MAX_POINTS) -> Path 
     ax.set_ylabel("V")
     ax.grid(alpha=0.25, which="both")
     ax.legend(loc="upper right", fontsize=8)
-    thm = _THEOREM.get(roll.law.name, roll.law.name)
+    thm = roll.law.theorem or roll.law.name
     title = (
         f"{_label(roll)}: Lyapunov function of {thm}, V̇ = −kΣ‖q̇_i‖² ≤ 0\n"
         f"V(0) = {V[0]:.3g}, V(T) = {V[-1]:.3g}, largest one-sample increase {inc:.2g}"

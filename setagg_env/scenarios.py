@@ -121,9 +121,7 @@ class Scenario:
     def validate_for(self, law: ctl.Law) -> None:
         """Check the theorem's assumptions: errors for what makes the law ill-defined,
         warnings (naming the theorem) for what only voids its guarantee."""
-        theorem = {"control1": "Theorem 1", "control2": "Theorem 2", "control3": "Theorem 3"}.get(
-            law.name, law.name
-        )
+        theorem = law.theorem or law.name
         if self.sets.all_convex:
             st.check_assumption1(list(self.sets))
         else:

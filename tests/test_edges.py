@@ -145,6 +145,13 @@ REFUSED: list[tuple[str, Callable[[], object], str]] = [
         lambda: va.law_args(np.zeros((3, 2)), np.zeros((2, 2)), np.zeros((3, 2)), np.eye(3)),
         "arrays must have the same shape; got q (3, 2), qd (2, 2), offset (3, 2)",
     ),
+    (  # the example: a law called on q (3, 2) with A (4, 4)
+        "10",
+        lambda: se.control.SetAggregation()(
+            np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), np.eye(4)
+        ),
+        "A must have shape (..., n, n) with n = q.shape[-2]; got q (3, 2), A (4, 4)",
+    ),
     # 11. a validated scenario cannot be edited in place
     ("11", _edit_in_place("q0"), "read-only"),
     ("11", _edit_in_place("qd0"), "read-only"),

@@ -1,7 +1,7 @@
 """The expert policy: decentralized (observations only) yet equal to the full-state law; in the
 env it reproduces ``sa.simulate`` with sample-and-hold; it aggregates where its theorem says.
 
-Steps (SPEC §7): sample-and-hold of control1/control3 on the arm needs ``k·dt·37 < 2``
+Steps (spec §7): sample-and-hold of control1/control3 on the arm needs ``k·dt·37 < 2``
 (dt < 0.054 for k = 1); control2 cancels M and needs ``k·dt < 2`` (dt < 0.4 for k = 5).
 control3's barrier additionally needs a control period short enough that no pair jumps the
 barrier at the transient speeds: dt = 0.01 on collision-star, dt = 0.002 on collision-complete
@@ -19,7 +19,7 @@ import setagg_env as sa
 from baselines.policies import ExpertPolicy
 from setagg_env.env import parallel_env
 
-ARM_MINV = 37.0  # SPEC §7: largest eigenvalue of M^-1 of the paper's arm
+ARM_MINV = 37.0  # spec §7: largest eigenvalue of M^-1 of the paper's arm
 BIG_TAU = 1e6  # never clips
 
 
@@ -149,7 +149,7 @@ def _stable(law, dt):
         ("fixed", 0.05, 5, 30.0, BIG_TAU),
         ("fixed", 0.05, 5, 30.0, 20.0),  # the default torque limit: saturates early, still reaches
         ("nonconvex-hull", 0.05, 5, 30.0, BIG_TAU),
-        ("switching", 0.1, 5, 300.0, BIG_TAU),  # k = 5 overdamps: slow (SPEC §5)
+        ("switching", 0.1, 5, 300.0, BIG_TAU),  # k = 5 overdamps: slow (spec §5)
     ],
 )
 def test_expert_reaches_x0(scenario, dt, substeps, T, tau_max):
