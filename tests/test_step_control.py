@@ -1,4 +1,4 @@
-"""control3's step-size control (SPEC §7, ``Core.step_law``): per-env step sizes (a batch
+"""control3's step-size control (spec §7, ``Core.step_law``): per-env step sizes (a batch
 steps each env as it would step alone), the barrier never jumped, accuracy against DOP853,
 and the gap test's displacement bound deciding as the exact test would."""
 
@@ -19,10 +19,7 @@ PATHS = ["compiled", "numpy"] if _fast.ENABLED else ["numpy"]
 
 
 def _core(sc: sa.Scenario, path: str):
-    core = sc.core()
-    if path == "numpy":
-        core._fast = None
-    return core
+    return sc.core(backend="numpy" if path == "numpy" else "numba")
 
 
 def _jittered(sc: sa.Scenario, E: int, seed: int = 0, amp: float = 0.3):
