@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from setagg_env import metrics as mt
-from setagg_env.actions import context_from_core, make_action_map
 from setagg_env.batch import BatchCore, EnvConfig
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import parse_options
@@ -88,42 +87,9 @@ class EpisodeBatch:
         }
 
 
-def native_action() -> bool:
-    """Whether the env core applies the ``action=`` option itself (the action pipeline)."""
-    from dataclasses import fields
-
-    return "action" in {f.name for f in fields(EnvConfig)}
-
-
 def make_core(env_options: dict[str, Any], num_envs: int = 1) -> BatchCore:
-    """A :class:`BatchCore` for ``env_options`` whose ``action_map`` is the ``action=`` option's
-    (built here, and applied by :func:`step_core`, where the core does not take the option)."""
-    opts = dict(env_options)
-    if native_action():
-        return BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
-    spec = opts.pop("action", None)
-    b = BatchCore(EnvConfig.from_options(**opts), num_envs=num_envs)
-    b.action_map = make_action_map(spec, b.scenario)
-    return b
-
-
-def step_core(b: BatchCore, action: np.ndarray):
-    """``b.step`` with the policy's output mapped to torque by ``b.action_map`` (proposal →
-    clip → held for ``dt``); ``info["tau"]`` is the applied torque."""
-    amap = getattr(b, "action_map", None)
-    if native_action() or amap is None or amap.is_torque:
-        out = b.step(action)
-        info = out[-1]
-        if "tau" not in info:
-            info["tau"] = b.tau_max * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        return out
-    a = np.asarray(action, dtype=np.float64)
-    if a.shape != b.q.shape or not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be a finite array of shape {b.q.shape}, got {a.shape}")
-    prop = amap.torque(a, context_from_core(b)) / b.tau_max
-    out = b.step(prop)
-    out[-1]["tau"] = b.tau_max * np.clip(prop, -1.0, 1.0)
-    return out
+    """A :class:`BatchCore` for ``env_options`` (the ``action=`` option included)."""
+    return BatchCore(EnvConfig.from_options(**dict(env_options)), num_envs=num_envs)
 
 
 def policy_env_options(policy: Policy, env_options: dict[str, Any]) -> dict[str, Any]:
@@ -159,7 +125,7 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     while alive.any():
         act = policy.act_batch(obs)
         act = np.where(alive[:, None, None], act, 0.0)
-        obs, rew, term, trunc, info = step_core(b, act)
+        obs, rew, term, trunc, info = b.step(act)
         steps += 1
         energy += np.where(alive, (info["tau"] ** 2).sum((-1, -2)), 0.0) * b.dt
         ret += np.where(alive, rew.mean(-1), 0.0)

@@ -247,13 +247,6 @@ def make_action_map(spec: Any, scenario: Any = None) -> ActionMap:
     return ResidualMap(_base_law(spec.get("law"), scenario), **kw)
 
 
-def context_from_core(core: Any) -> ActionContext:
-    """The :class:`ActionContext` of a :class:`~setagg_env.batch.BatchCore` now."""
-    return ActionContext(
-        core.q, core.qd, core.offset(core.q), core.adjacency(), core.model, core.tau_max
-    )
-
-
 __all__ = [
     "ACTION_MAPS",
     "ActionContext",
@@ -261,6 +254,5 @@ __all__ = [
     "GainsMap",
     "ResidualMap",
     "TorqueMap",
-    "context_from_core",
     "make_action_map",
 ]

@@ -8,13 +8,12 @@ import warnings
 import numpy as np
 import pytest
 
-from baselines.evaluate import make_core, run_episodes, split_seeds, step_core
+from baselines.evaluate import make_core, run_episodes, split_seeds
 from baselines.policies import ExpertPolicy, expert_from_params, parse_policy_spec
 from setagg_env.actions import (
     GainsMap,
     ResidualMap,
     TorqueMap,
-    context_from_core,
     make_action_map,
 )
 
@@ -52,7 +51,7 @@ def test_map_is_decentralized_and_zero_action_is_the_base_law(spec):
     rng = np.random.default_rng(0)
     law_kw = {"law": amap.law.to_dict(), "k": amap.k, "position_gain": amap.position_gain}
     for _ in range(5):
-        ctx = context_from_core(b)
+        ctx = b.action_context()
         obs = b.observe(dtype=np.float64)
         expert = expert_from_params(b, law_kw, action_map=TorqueMap())
         np.testing.assert_allclose(
@@ -76,7 +75,7 @@ def test_map_is_decentralized_and_zero_action_is_the_base_law(spec):
                 amap.scale * b.tau_max * a,
                 atol=1e-9,
             )
-        step_core(b, a)
+        b.step(a)
 
 
 def test_gains_range_is_log_scaled_around_the_base():
@@ -107,7 +106,7 @@ def test_expert_in_gains_env_acts_zero_and_matches_the_torque_env():
     bt = _core("torque", tau_max=2.0)
     raw = ExpertPolicy(bt).act_batch(bt.observe())
     assert np.abs(raw).max() > 1.0  # unclipped: the env clips and flags
-    info = step_core(bt, raw)[-1]
+    info = bt.step(raw)[-1]
     assert info["clipped"].any() and np.abs(info["tau"]).max() <= 2.0
 
 
@@ -122,7 +121,7 @@ def test_residual_expert_on_another_law_reproduces_it():
     b = _core({"type": "residual", "scale": 2.0}, tau_max=1e6)
     pol = expert_from_params(b, {"law": "control2", "k": 2})
     a = pol.act_batch(b.observe(dtype=np.float64))
-    tau = b.action_map.torque(a.astype(np.float64), context_from_core(b))
+    tau = b.action_map.torque(a.astype(np.float64), b.action_context())
     ref = expert_from_params(b, {"law": "control2", "k": 2}, action_map=TorqueMap())
     np.testing.assert_allclose(
         tau, ref.tau_batch(b.observe(dtype=np.float64)), rtol=1e-5, atol=1e-6

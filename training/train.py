@@ -21,8 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from baselines.evaluate import SEED_SPLITS, make_policy, rank_key, run_episodes, split_seeds
 from baselines.policies import ExpertPolicy, SB3Policy
 from setagg_env.formatting import fmt, json_clean
@@ -41,50 +39,13 @@ def linear_schedule(value: float):
     return f
 
 
-try:
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-except ImportError:  # pragma: no cover
-    VecEnvWrapper = object  # type: ignore[misc,assignment]
-
-
-class ActionMapVecEnv(VecEnvWrapper):
-    """Applies the ``action=`` map where the env core does not take the option yet: the policy's
-    output → the map's proposed torque → the env (which clips and flags it)."""
-
-    def __init__(self, venv: Any) -> None:
-        super().__init__(venv)
-
-    def reset(self) -> np.ndarray:
-        return self.venv.reset()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        from setagg_env.actions import context_from_core
-
-        b = self.venv.batch
-        a = np.asarray(actions, dtype=np.float64).reshape(b.q.shape)
-        prop = b.action_map.torque(a, context_from_core(b)) / b.tau_max
-        self.venv.step_async(prop.reshape(actions.shape))
-
-    def step_wait(self):
-        return self.venv.step_wait()
-
-
 def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
-    """The training VecEnv: every agent of every env one slot, the action map applied, then
-    VecMonitor and (``cfg["normalize"]``) VecNormalize on top."""
+    """The training VecEnv: every agent of every env one slot (the env applies the ``action=``
+    map), then VecMonitor and (``cfg["normalize"]``) VecNormalize on top."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from baselines.evaluate import native_action
-    from setagg_env.actions import make_action_map
-
-    env = dict(cfg["env"])
-    spec = None if native_action() else env.pop("action", None)
-    venv = SetAggVecEnv(num_envs=cfg["num_envs"], **env)
+    venv = SetAggVecEnv(num_envs=cfg["num_envs"], **dict(cfg["env"]))
     venv.seed(SEED_SPLITS["train"] + 10_000 * seed)
-    if not native_action():
-        venv.batch.action_map = make_action_map(spec, venv.batch.scenario)
-        if not venv.batch.action_map.is_torque:
-            venv = ActionMapVecEnv(venv)
     venv = VecMonitor(venv)
     nz = cfg.get("normalize") or {}
     if normalize and (nz.get("obs") or nz.get("reward")):
