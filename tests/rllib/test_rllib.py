@@ -228,8 +228,10 @@ def _episode_return(policy, seed: int) -> float:
     total = 0.0
     while env.agents:
         act = policy.act(obs)
-        for a, x in act.items():
-            assert x.shape == env.action_space(a).shape and np.all(np.abs(x) <= 1.0)
+        for a, x in act.items():  # the expert hands its raw proposal (the env clips, flags)
+            assert x.shape == env.action_space(a).shape and np.all(np.isfinite(x))
+            if not isinstance(policy, ExpertPolicy):
+                assert np.all(np.abs(x) <= 1.0)
         obs, rew, _, _, _ = env.step(act)
         total += float(sum(rew.values()))
     env.close()
