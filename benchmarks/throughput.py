@@ -14,8 +14,10 @@ Records: ``{"name", "n_agents", "num_envs", "threads", "agent_steps_per_s", ...}
 ``core-collision`` (control3 on 8 agents of collision-complete, with its step-size control),
 ``parallel_env`` (PettingZoo, one env, dict API, random actions), ``vec_env`` (SB3 VecEnv,
 E = 64), ``mpe2`` (simple_spread_v4, or v3 before mpe2 1.2; N = 8, continuous), ``vmas`` (simple_spread, 8 agents, CPU),
-plus ``train`` (end-to-end SB3 PPO training with the shipped config: agent-steps/s and the
-env / rest-of-rollout / update shares).
+``env_step`` / ``env_step_filter`` (``BatchCore.step`` on randomized collision-star under control3's
+proposals, without / with the safety filter; E = 1, 64, 1024), plus ``train`` (end-to-end SB3
+PPO training with the shipped config: agent-steps/s and the env / rest-of-rollout / update
+shares).
 Extra fields: ``cpu_agent_steps_per_s`` (by process CPU time: less sensitive to a loaded
 machine), ``peak_rss_mb``, ``substeps_per_step`` (collision).
 
@@ -157,6 +159,30 @@ def bench_parallel_env(seconds: float) -> dict[str, Any]:
     return {"n_agents": env.batch.n, "num_envs": 1, **_timed(_dict_steps(env, acts), 0, seconds)}
 
 
+def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any]:
+    """``BatchCore.step`` on randomized collision-star (16 arms, control3's R and r), the
+    control3 proposal of every agent, with or without the safety filter."""
+    import numpy as np
+
+    from setagg_env.batch import BatchCore
+
+    b = BatchCore(
+        num_envs=E, scenario="collision-star", randomize=True, safety_filter=safety_filter
+    )
+    b.reset(seeds=list(range(E)))
+    law = b.law
+
+    def step():
+        tau = law(b.q, b.qd, b.offset(b.q), b.adjacency(), b.model)
+        *_, term, trunc, _ = b.step(np.clip(tau / b.tau_max, -1.0, 1.0))
+        done = term | trunc
+        if done.any():
+            b.reset(np.flatnonzero(done))
+
+    return {"n_agents": b.n, "num_envs": E, "safety_filter": safety_filter,
+            **_timed(step, E * b.n, seconds)}  # fmt: skip
+
+
 def bench_vec_env(E: int, seconds: float) -> dict[str, Any]:
     import numpy as np
 
@@ -287,6 +313,8 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
         rec = bench_parallel_env(seconds)
     elif name == "vec_env":
         rec = bench_vec_env(spec["num_envs"], seconds)
+    elif name in ("env_step", "env_step_filter"):
+        rec = bench_env_step(spec["num_envs"], name == "env_step_filter", seconds)
     elif name == "mpe2":
         rec = bench_mpe2(seconds)
     elif name == "vmas":
@@ -346,6 +374,9 @@ def plan(args) -> list[dict[str, Any]]:
     for E in (1, 1024):
         for th in threads if E > 1 else [1]:
             specs.append({"name": "vmas", "num_envs": E, "threads": th, "seconds": s})
+    for E in (1, 64, 1024):  # the safety filter's cost: the same step with and without it
+        for name in ("env_step", "env_step_filter"):
+            specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})
     for th in threads:  # torch's update is the largest share: both thread counts
         specs.append(
             {"name": "train", "num_envs": 64, "threads": th, "seconds": s, "iterations": 8}
@@ -393,6 +424,10 @@ def table(recs: list[dict[str, Any]]) -> str:
             note = f"substeps/step {r['substeps_per_step']:.2f}"
         if r.get("numpy_path"):
             note += " NUMPY PATH (SETAGG_NUMBA=0)"
+        if r["name"] == "env_step_filter":
+            off = by.get(("env_step", r["num_envs"], r["threads"]))
+            if off:
+                note += f"filter costs {off['agent_steps_per_s'] / rate:.2f}x the unfiltered step"
         if "rss_before_state_mb" in r:
             note += f"; RSS before the state {r['rss_before_state_mb']:.0f} MB"
         rows.append(
