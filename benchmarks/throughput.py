@@ -14,8 +14,8 @@ Records: ``{"name", "n_agents", "num_envs", "threads", "agent_steps_per_s", ...}
 ``core-collision`` (control3 on 8 agents of collision-complete, with its step-size control),
 ``parallel_env`` (PettingZoo, one env, dict API, random actions), ``vec_env`` (SB3 VecEnv,
 E = 64), ``mpe2`` (simple_spread_v4, or v3 before mpe2 1.2; N = 8, continuous), ``vmas`` (simple_spread, 8 agents, CPU),
-``env_step`` / ``env_step_filter`` (``BatchCore.step`` on randomized collision-star under control3's
-proposals, without / with the safety filter; E = 1, 64, 1024), plus ``train`` (end-to-end SB3
+``env_step`` / ``env_step_filter`` (``BatchCore.step`` on randomized collision-star with the
+same uniform proposals, without / with the safety filter; E = 1, 64, 1024), plus ``train`` (end-to-end SB3
 PPO training with the shipped config: agent-steps/s and the env / rest-of-rollout / update
 shares).
 Extra fields: ``cpu_agent_steps_per_s`` (by process CPU time: less sensitive to a loaded
@@ -160,8 +160,9 @@ def bench_parallel_env(seconds: float) -> dict[str, Any]:
 
 
 def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any]:
-    """``BatchCore.step`` on randomized collision-star (16 arms, control3's R and r), the
-    control3 proposal of every agent, with or without the safety filter."""
+    """``BatchCore.step`` on randomized collision-star (16 arms, control3's R and r) with the
+    same seeded uniform proposals, with or without the safety filter (the policy costs nothing
+    here: the row is the env step's own cost)."""
     import numpy as np
 
     from setagg_env.batch import BatchCore
@@ -170,11 +171,12 @@ def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any
         num_envs=E, scenario="collision-star", randomize=True, safety_filter=safety_filter
     )
     b.reset(seeds=list(range(E)))
-    law = b.law
+    acts = np.random.default_rng(0).uniform(-1, 1, (16, E, b.n, b.m))
+    st = {"k": 0}
 
     def step():
-        tau = law(b.q, b.qd, b.offset(b.q), b.adjacency(), b.model)
-        *_, term, trunc, _ = b.step(np.clip(tau / b.tau_max, -1.0, 1.0))
+        *_, term, trunc, _ = b.step(acts[st["k"] % 16])
+        st["k"] += 1
         done = term | trunc
         if done.any():
             b.reset(np.flatnonzero(done))
