@@ -210,12 +210,26 @@ def _merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def code_commit() -> str:
+    """The short hash of the checkout's HEAD (``"unknown"`` outside a git checkout): the commit
+    a run or a report came from."""
+    import subprocess
+
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):  # pragma: no cover
+        return "unknown"
+
+
 __all__ = [
     "DEFAULT",
     "NormalizeConfig",
     "PPOConfig",
     "SACConfig",
     "TrainConfig",
+    "code_commit",
     "load_config",
     "schema_defaults",
 ]

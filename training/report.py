@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from baselines.evaluate import (
 )
 from baselines.policies import expert_from_params
 from setagg_env.formatting import fmt, json_clean
+from training.config import code_commit
 
 from .config import load_config
 
@@ -246,15 +246,6 @@ def _row_md(name: str, vals: list[dict[str, float]]) -> str:
     return f"| {name} | " + " | ".join(cells) + " |"
 
 
-def _git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):  # pragma: no cover
-        return "unknown"
-
-
 def report(
     env_opts: dict[str, Any],
     groups: dict[str, list[Path]],
@@ -342,7 +333,7 @@ def report(
     # ---- tables
     head = "| policy | " + " | ".join([c for _, c in COLUMNS] + ["clipped frac"]) + " |"
     sep = "|---" * (len(METRICS) + 1) + "|"
-    lines = [f"{title}; commit {_git_commit()}; config {config_name or '-'}", "", head, sep]
+    lines = [f"{title}; commit {code_commit()}; config {config_name or '-'}", "", head, sep]
     lines += [_row_md(n, v) for n, v in rows.items()]
     lines += [
         "",
@@ -389,7 +380,7 @@ def report(
     (out / "table.md").write_text(md)
     res = {
         "title": title,
-        "commit": _git_commit(),
+        "commit": code_commit(),
         "config": config_name,
         "rows": rows,
         "tuned": tuned,

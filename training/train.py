@@ -122,14 +122,9 @@ def save_model(model: Any, folder: Path, name: str, cfg: dict[str, Any]) -> Path
 @functools.lru_cache(maxsize=1)
 def _commit() -> str:
     """HEAD when the run first saves (at its step-0 validation: the code it started from)."""
-    import subprocess
+    from training.config import code_commit
 
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):  # pragma: no cover
-        return "unknown"
+    return code_commit()
 
 
 def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
