@@ -84,6 +84,30 @@ def learning_curves(
 
     keys = ("success_rate", "time_to_eps_mean", "energy_mean")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+
+    # groups that differ only in checkpoint selection train identically (same seeds, same
+    # config): identical validation curves are drawn once, labelled with every group's name
+    def drawn(runs: list[Path]) -> list[np.ndarray]:
+        cs = [_read_curve(Path(r)) for r in runs]
+        return [np.asarray(c.get(p + k, []), dtype=np.float64) for c in cs
+                for k in keys for p in ("", "stoch_")]  # fmt: skip
+
+    def same(a: list[np.ndarray], b: list[np.ndarray]) -> bool:
+        return len(a) == len(b) and all(
+            x.shape == y.shape and np.allclose(x, y, rtol=1e-9, equal_nan=True)
+            for x, y in zip(a, b)
+        )
+
+    merged: list[tuple[list[str], list[np.ndarray]]] = []
+    for name, runs in groups.items():
+        d = drawn(runs)
+        for names, d0 in merged:
+            if same(d, d0):
+                names.append(name)
+                break
+        else:
+            merged.append(([name], d))
+    groups = {" = ".join(names): groups[names[0]] for names, _ in merged}
     for gi, (name, runs) in enumerate(groups.items()):
         curves = [_read_curve(r) for r in runs]
         L = min(len(c["timesteps"]) for c in curves)
