@@ -65,24 +65,14 @@ class _LawMap(ActionMap):
 
     law: ctl.Law
 
-    def _terms(self, ctx: ActionContext) -> tuple[Any, Any, Any, Any]:
-        """Disagreement, avoidance, ``M`` and ``C q̇`` of every agent (the law's terms, spec §4);
-        each agent's terms use only its own state and its neighbours' (sensed agents')."""
-        law = self.law
-        disagree = ctl.disagreement(ctx.q, ctx.A)
-        avoid = law.avoid_full(ctx.q) if law.avoids_collisions else None
-        M = Cqd = None
-        if law.needs_model:
-            M, Cqd = ctx.model.M(ctx.q), ctx.model.Cqd(ctx.q, ctx.qd)
-        return disagree, avoid, M, Cqd
-
     def law_torque(self, ctx: ActionContext, k: Any = None, position_gain: Any = None):
         """The base law's torque ``(E, n, m)`` with gains ``k``, ``position_gain`` (scalars or
         ``(E, n, 1)``; default the map's base gains)."""
         k = self.k if k is None else k
         g = self.position_gain if position_gain is None else position_gain
-        disagree, avoid, M, Cqd = self._terms(ctx)
-        return self.law.from_terms_gains(k, g, ctx.qd, ctx.offset, disagree, avoid, M, Cqd)
+        # the law's terms (spec §4): each agent's use only its own and its neighbours' states
+        terms = self.law.terms(ctx.q, ctx.qd, ctx.A, ctx.model)
+        return self.law.from_terms_gains(k, g, ctx.qd, ctx.offset, *terms)
 
 
 class GainsMap(_LawMap):

@@ -160,13 +160,19 @@ class Law:
         """``τ`` for every agent from the full state ``(..., n, m)`` (shapes checked, values
         not: NaN in, NaN out, spec §7)."""
         law_args(q, qd, offset, A)
+        return self.from_terms(qd, offset, *self.terms(q, qd, A, model))
+
+    def terms(self, q: np.ndarray, qd: np.ndarray, A: np.ndarray, model: Any = None):
+        """The law's state terms from the full state: ``(disagreement, avoidance or None, M or
+        None, C q̇ or None)``, what :meth:`from_terms` / :meth:`from_terms_gains` take after
+        ``qd`` and the offset."""
         avoid = self.avoid_full(q) if self.avoids_collisions else None
         M = Cqd = None
         if self.needs_model:
             if model is None:
                 raise ValueError(f"{self.name} needs the agents' model: pass model=")
             M, Cqd = model.M(q), model.Cqd(q, qd)
-        return self.from_terms(qd, offset, disagreement(q, A), avoid, M, Cqd)
+        return disagreement(q, A), avoid, M, Cqd
 
     def local(
         self,

@@ -71,8 +71,6 @@ class ActionPipeline:
         self.tau_max = float(tau_max)
         self.safety_filter = safety_filter
         self._clip = compiled  # ``_fast_env.clip_action`` (the torque map's compiled path) or None
-        # the plain torque map, compiled, without a filter: one kernel call, nothing else
-        self._direct = action_map.is_torque and compiled is not None and safety_filter is None
 
     def __call__(
         self, a: np.ndarray, q: np.ndarray, qd: np.ndarray, context: Callable[[], ActionContext]
@@ -81,11 +79,6 @@ class ActionPipeline:
         builds what a map reads (called only for maps other than the torque map)."""
         tm = self.tau_max
         shape = a.shape[:-1]
-        if self._direct:
-            u, tau = np.empty_like(a), np.empty_like(a)
-            clipped = np.empty(shape, dtype=bool)
-            self._clip(a, tm, u, tau, clipped)
-            return Applied(tau, u, {"clipped": clipped, "tau": tau})
         if self.action_map.is_torque and self._clip is not None:
             u, tau = np.empty_like(a), np.empty_like(a)
             clipped = np.empty(shape, dtype=bool)
