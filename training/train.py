@@ -331,6 +331,23 @@ def train(
     return out / "model.zip"
 
 
+#: command-line flags that each set one training-config key: (flag, key, type, help)
+CONFIG_FLAGS = (
+    ("--timesteps", "timesteps", int, "agent-steps"),
+    ("--num-envs", "num_envs", int, "parallel envs"),
+    (
+        "--bc-episodes",
+        "bc_episodes",
+        int,
+        "expert episodes for an imitation warm start, torque space only",
+    ),
+    ("--dagger-rounds", "dagger_rounds", int, "DAgger rounds after cloning"),
+    ("--eval-every", "eval_every", int, "agent-steps between validation evaluations"),
+    ("--eval-episodes", "eval_episodes", int, "validation episodes per evaluation"),
+    ("--time-limit", "time_limit_s", float, "seconds of training before a clean stop"),
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     d = schema_defaults()
     ap = argparse.ArgumentParser(
@@ -345,48 +362,14 @@ def main(argv: list[str] | None = None) -> int:
         "--scenario", default=None, help=f"scenario name or file (default: {d['env']['scenario']})"
     )
     ap.add_argument(
-        "--timesteps", type=int, default=None, help=f"agent-steps (default: {d['timesteps']})"
-    )
-    ap.add_argument(
-        "--num-envs", type=int, default=None, help=f"parallel envs (default: {d['num_envs']})"
-    )
-    ap.add_argument(
         "--seed",
         type=int,
         default=0,
         help="training seed: picks the training-seed block (default: 0)",
     )
     ap.add_argument("--out", default="runs/train", help="output folder (default: runs/train)")
-    ap.add_argument(
-        "--bc-episodes",
-        type=int,
-        default=None,
-        help=f"expert episodes for an imitation warm start, torque space only (default: {d['bc_episodes']})",
-    )
-    ap.add_argument(
-        "--dagger-rounds",
-        type=int,
-        default=None,
-        help=f"DAgger rounds after cloning (default: {d['dagger_rounds']})",
-    )
-    ap.add_argument(
-        "--eval-every",
-        type=int,
-        default=None,
-        help=f"agent-steps between validation evaluations (default: {d['eval_every']})",
-    )
-    ap.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=None,
-        help=f"validation episodes per evaluation (default: {d['eval_episodes']})",
-    )
-    ap.add_argument(
-        "--time-limit",
-        type=float,
-        default=None,
-        help=f"seconds of training before a clean stop (default: {d['time_limit_s']})",
-    )
+    for flag, key, typ, what in CONFIG_FLAGS:
+        ap.add_argument(flag, type=typ, default=None, help=f"{what} (default: {d[key]})")
     ap.add_argument(
         "--option",
         action="append",
@@ -408,16 +391,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.scenario:
             env_over["scenario"] = args.scenario
         sets = parse_options(args.set, flag="--set")
-        flags = dict(
-            algo=args.algo,
-            timesteps=args.timesteps,
-            num_envs=args.num_envs,
-            bc_episodes=args.bc_episodes,
-            dagger_rounds=args.dagger_rounds,
-            eval_every=args.eval_every,
-            eval_episodes=args.eval_episodes,
-            time_limit_s=args.time_limit,
-        )
+        flags = {"algo": args.algo}
+        for flag, key, _, _ in CONFIG_FLAGS:
+            flags[key] = getattr(args, flag[2:].replace("-", "_"))
         over = {**sets, **{k: v for k, v in flags.items() if v is not None}}
         if env_over:
             over["env"] = {**(sets.get("env") or {}), **env_over}
