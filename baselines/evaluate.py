@@ -3,7 +3,7 @@
 ``python -m baselines.evaluate --scenario fixed --randomize --policy expert --policy zero
 --policy random --policy runs/X/model.zip --episodes 50 --seed 0 --out DIR``
 
-All episodes of one policy run at once in a :class:`~setagg_env.batch.BatchCore` with one env
+All episodes of one policy run at once in a :class:`~setagg_env.envs.batch.BatchCore` with one env
 per episode, seeded with the same seeds for every policy. Metrics (per episode, then mean):
 success (at the end every agent within ε of X_0, pair spread below ε — dropped for
 collision-avoiding laws, whose agents must stay r apart — and no collision during the episode), final distance to X_0 (mean and 95th percentile), time to ε (first time from
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from setagg_env import metrics as mt
-from setagg_env.batch import BatchCore, EnvConfig
+from setagg_env.envs.batch import BatchCore, EnvConfig
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import parse_options
 

@@ -19,8 +19,8 @@ from setagg_env._validate import positive
 
 def _unwrap(env: Any) -> Any:
     """The ``SetAggregationEnv`` (or anything with ``.batch``) under wrappers; a bare
-    :class:`~setagg_env.batch.BatchCore` is accepted as is."""
-    from setagg_env.batch import BatchCore
+    :class:`~setagg_env.envs.batch.BatchCore` is accepted as is."""
+    from setagg_env.envs.batch import BatchCore
 
     if isinstance(env, BatchCore):
         return SimpleNamespace(batch=env)
@@ -57,7 +57,7 @@ class Policy:
 
 def action_map_of(env: Any) -> Any:
     """The env's action map (``BatchCore.action_map``; the torque map where the core has none)."""
-    from setagg_env.actions import TorqueMap
+    from setagg_env.envs.actions import TorqueMap
 
     b = _unwrap(env).batch
     return getattr(b, "action_map", None) or TorqueMap()
@@ -66,7 +66,7 @@ def action_map_of(env: Any) -> Any:
 class ExpertPolicy(Policy):
     """The paper's law (control1, control2 or control3) from each agent's observation alone.
 
-    ``law=None`` takes the scenario's law; ``law`` may be a :class:`~setagg_env.control.Law`, a
+    ``law=None`` takes the scenario's law; ``law`` may be a :class:`~setagg_env.model.control.Law`, a
     name (``"control1"``…; the scenario's own law keeps its gains) or a dict
     (``{"type": "control2", "k": 2}``); ``k`` overrides the law's damping and ``position_gain``
     scales its set and consensus terms (the tuned expert's second gain).

@@ -1,4 +1,4 @@
-"""Frames/s of ``setagg_env.render.Renderer`` in ``rgb_array`` mode on a synthetic scene.
+"""Frames/s of ``setagg_env.rendering.render.Renderer`` in ``rgb_array`` mode on a synthetic scene.
 
 python benchmarks/render_fps.py --frames 300 --agents 16 [--save /tmp/render_sample.png]
 """
@@ -15,10 +15,10 @@ import numpy as np
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 try:
-    from setagg_env.render import Frame, Renderer
+    from setagg_env.rendering.render import Frame, Renderer
 except ImportError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from setagg_env.render import Frame, Renderer
+    from setagg_env.rendering.render import Frame, Renderer
 
 
 def circle(center: np.ndarray, radius: float, num: int = 128) -> np.ndarray:

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from setagg_env import safety
-from setagg_env.batch import BatchCore
+from setagg_env.envs import safety
+from setagg_env.envs.batch import BatchCore
 
 SCENARIOS = ("collision-star", "collision-complete", "collision-switching")
 CONFIGS: dict[str, dict[str, Any]] = {

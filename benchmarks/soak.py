@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # baselines/ lives
 
 import setagg_env as se  # noqa: E402
 from baselines.policies import ExpertPolicy  # noqa: E402
-from setagg_env.batch import BatchCore, EnvConfig  # noqa: E402
+from setagg_env.envs.batch import BatchCore, EnvConfig  # noqa: E402
 
 
 def rss_mib() -> float:

@@ -165,7 +165,7 @@ def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any
     here: the row is the env step's own cost)."""
     import numpy as np
 
-    from setagg_env.batch import BatchCore
+    from setagg_env.envs.batch import BatchCore
 
     b = BatchCore(
         num_envs=E, scenario="collision-star", randomize=True, safety_filter=safety_filter
@@ -188,7 +188,7 @@ def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any
 def bench_vec_env(E: int, seconds: float) -> dict[str, Any]:
     import numpy as np
 
-    from setagg_env.vec_env import SetAggVecEnv
+    from setagg_env.envs.vec_env import SetAggVecEnv
 
     venv = SetAggVecEnv(num_envs=E, scenario="fixed")
     venv.reset()

@@ -6,11 +6,18 @@ its experiments as scenarios, and multi-agent environments (PettingZoo, Gymnasiu
 
 from __future__ import annotations
 
-from . import control, dynamics, graphs, metrics, scenarios, sets
-from .env import env, parallel_env, raw_env
-from .gym_env import register as _register_gym
-from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario, register_scenario
-from .sim import Rollout, simulate
+from . import graphs, scenarios, sets
+from .envs.env import env, parallel_env, raw_env
+from .envs.gym_env import register as _register_gym
+from .model import control, dynamics, metrics
+from .scenarios.scenario import (
+    Scenario,
+    list_scenarios,
+    load_scenario,
+    make_scenario,
+    register_scenario,
+)
+from .simulation.sim import Rollout, simulate
 
 _register_gym()
 

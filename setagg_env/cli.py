@@ -54,7 +54,7 @@ def _cmp(value: float | None, limit: float, below_ok: bool = True) -> str:
 
 
 def _resolve_names(names: Sequence[str], all_: bool) -> list[str]:
-    from .scenarios import PAPER_SCENARIOS, list_scenarios, make_scenario
+    from .scenarios.scenario import PAPER_SCENARIOS, list_scenarios, make_scenario
 
     if all_ and names:
         raise CliError("give scenario names or --all, not both")
@@ -77,8 +77,8 @@ def _resolve_names(names: Sequence[str], all_: bool) -> list[str]:
 
 def _theorem3_bound(sc: Any, m: dict[str, Any]) -> float | None:
     """Theorem 3's ``B* = ρ(√2 + 2/√λ₂)√V(t0)`` (fixed graph, convex sets), else ``None``."""
-    from . import control as ctl
     from . import sets as st
+    from .model import control as ctl
 
     if not (getattr(sc.graph, "is_fixed", False) and sc.sets.all_convex):
         return None
@@ -98,7 +98,7 @@ def check_expectations(sc: Any, roll: Any, m: dict[str, Any]) -> list[dict[str, 
     undefined) and pair spread at the end ``<= AGG_TOL``. With control3 pairs stay > r apart, so
     the paper's aggregation is approximate: the group settles (final speed ``<= STILL_SPEED``)
     within Theorem 3's bound B* of X_0 (B* only for a fixed graph)."""
-    from .metrics import speeds
+    from .model.metrics import speeds
 
     out: list[dict[str, Any]] = []
     avoid = bool(roll.law.avoids_collisions)
@@ -169,9 +169,9 @@ def _reproduce_one(
     progress: bool,
 ) -> dict[str, Any]:
     """Simulate one scenario, write ``metrics.json`` and the figures; return the summary row."""
-    from .metrics import rollout_metrics
-    from .scenarios import make_scenario
-    from .sim import simulate
+    from .model.metrics import rollout_metrics
+    from .scenarios.scenario import make_scenario
+    from .simulation.sim import simulate
 
     sc = make_scenario(name)
     t0 = time.perf_counter()
@@ -186,7 +186,7 @@ def _reproduce_one(
     d.mkdir(parents=True, exist_ok=True)
     pngs: list[str] = []
     if figures:
-        from .plots import all_figures
+        from .rendering.plots import all_figures
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -314,7 +314,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """``setagg list``: registered scenarios with law, size, horizon and description."""
-    from .scenarios import PAPER_SCENARIOS, list_scenarios, make_scenario
+    from .scenarios.scenario import PAPER_SCENARIOS, list_scenarios, make_scenario
 
     names = list_scenarios()
     width = max(len(n) for n in names)
@@ -337,8 +337,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     from baselines import ExpertPolicy, RandomPolicy, ZeroPolicy
 
-    from . import metrics as mt
-    from .env import parallel_env
+    from .envs.env import parallel_env
+    from .model import metrics as mt
 
     _resolve_names([args.name], False)
     try:
@@ -386,7 +386,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         f"min pair dist (episode) {min_pair:.4g}, max speed {float(mt.speeds(qd).max()):.4g}"
     )
     if args.video:
-        from .render import save_video
+        from .rendering.render import save_video
 
         Path(args.video).parent.mkdir(parents=True, exist_ok=True)
         save_video(frames, args.video, fps=args.fps)

@@ -10,7 +10,7 @@ import pytest
 
 from baselines.evaluate import make_core, run_episodes, split_seeds
 from baselines.policies import ExpertPolicy, expert_from_params, parse_policy_spec
-from setagg_env.actions import (
+from setagg_env.envs.actions import (
     GainsMap,
     ResidualMap,
     TorqueMap,

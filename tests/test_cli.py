@@ -11,7 +11,7 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pytest  # noqa: E402
 
 from setagg_env.cli import main  # noqa: E402
-from setagg_env.scenarios import PAPER_SCENARIOS  # noqa: E402
+from setagg_env.scenarios.scenario import PAPER_SCENARIOS  # noqa: E402
 
 METRIC_KEYS = {
     "q_final",
@@ -159,7 +159,7 @@ def test_figure_titles_fit_and_oscillating_trails_are_trimmed():
     a converging one keeps all of it."""
     import numpy as np
 
-    from setagg_env.plots import _fit, _trail_start
+    from setagg_env.rendering.plots import _fit, _trail_start
 
     title = "nonconvex: control1 (Theorem 1 n/a: non-convex sets): positions and local sets " * 2
     lines = _fit(title, 8.0, 11).splitlines()

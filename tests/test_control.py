@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from setagg_env import control as ctl
-from setagg_env.dynamics import TwoLinkArm
+from setagg_env.model.dynamics import TwoLinkArm
 
 
 def _setup(seed=0, E=3, n=5, m=2):

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
-from setagg_env.dynamics import PointMass, TwoLinkArm, dynamics_from_dict, min_mass_eigenvalue
+from setagg_env.model.dynamics import PointMass, TwoLinkArm, dynamics_from_dict, min_mass_eigenvalue
 
 finite = hs.floats(-10, 10, allow_nan=False)
 MODELS = [

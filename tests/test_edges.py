@@ -20,10 +20,10 @@ import pytest
 import setagg_env as se
 from setagg_env import _validate as va
 from setagg_env import sets as st
-from setagg_env.batch import BatchCore
 from setagg_env.cli import main
+from setagg_env.envs.batch import BatchCore
 from setagg_env.options import parse_options
-from setagg_env.scenarios import load_scenario, scenario_from_dict
+from setagg_env.scenarios.scenario import load_scenario, scenario_from_dict
 
 FIXED = se.make_scenario("fixed")
 

@@ -24,7 +24,7 @@ from pettingzoo.test import (
 )
 
 import setagg_env
-from setagg_env.env import PETTINGZOO_ID, SetAggregationEnv, env, parallel_env, raw_env
+from setagg_env.envs.env import PETTINGZOO_ID, SetAggregationEnv, env, parallel_env, raw_env
 
 SCENARIOS = setagg_env.list_scenarios()
 MC = 20  # max_cycles for the API battery: short episodes keep the suite fast

@@ -1,14 +1,14 @@
-"""The compiled observation/reward glue (``setagg_env._fast_env``) equals the numpy path."""
+"""The compiled observation/reward glue (``setagg_env.kernels.env_step``) equals the numpy path."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from setagg_env import _fast
-from setagg_env import _fast_env as fe
 from setagg_env import sets as st
-from setagg_env.batch import BatchCore, segment_min_pair_distance
+from setagg_env.envs.batch import BatchCore, segment_min_pair_distance
+from setagg_env.kernels import env_step as fe
+from setagg_env.kernels import rk4 as _fast
 
 needs_numba = pytest.mark.skipif(not fe.ENABLED, reason="numba not installed")
 

@@ -17,7 +17,7 @@ import pytest
 
 import setagg_env as sa
 from baselines.policies import ExpertPolicy
-from setagg_env.env import parallel_env
+from setagg_env.envs.env import parallel_env
 
 ARM_MINV = 37.0  # spec §7: largest eigenvalue of M^-1 of the paper's arm
 BIG_TAU = 1e6  # never clips

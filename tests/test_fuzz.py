@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as hs
 
 import setagg_env as se
@@ -15,7 +15,7 @@ from setagg_env import control as ctl
 from setagg_env import dynamics as dy
 from setagg_env import graphs as gr
 from setagg_env import sets as st
-from setagg_env.scenarios import Scenario
+from setagg_env.scenarios.scenario import Scenario
 
 FUZZ = settings(
     max_examples=80,
@@ -152,7 +152,7 @@ def test_fuzz_simulate(data):
         for arr in (roll.q, roll.qd, roll.tau):
             assert np.all(np.isfinite(arr))
         if roll.law.avoids_collisions and roll.scenario.n > 1:
-            from setagg_env.metrics import min_pair_distance
+            from setagg_env.model.metrics import min_pair_distance
 
             assert min_pair_distance(roll.q).min() > roll.law.r
 
@@ -234,11 +234,12 @@ ANY_SCALAR = hs.one_of(
 
 @FUZZ
 @given(value=ANY_SCALAR)
+@example(value=2.2250738585072014e-308)  # t_final/dt overflowed int() (found by this test)
 def test_fuzz_number_options_refuse_bools_and_strings(value):
     """Every scalar option of the env: a finite real > 0 builds (or fails naming the option for
     another reason), anything else — bool, str, None, containers, NaN, <= 0 — is a ValueError
     naming ``dt``; never a coercion."""
-    from setagg_env.batch import BatchCore
+    from setagg_env.envs.batch import BatchCore
 
     real = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
         value, bool | np.bool_

@@ -13,7 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import setagg_env
-from setagg_env.gym_env import GYM_ID, SetAggregationGymEnv
+from setagg_env.envs.gym_env import GYM_ID, SetAggregationGymEnv
 
 KNOWN = ("infinity", "different from the unwrapped", "non-convex", "not having a spec")
 

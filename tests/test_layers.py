@@ -97,8 +97,13 @@ def test_no_upward_import():
 
 def test_checker_sees_a_violation(tmp_path):
     """The checker itself can fail: a lower module importing a higher one is reported."""
-    mods = {"setagg_env.dynamics": tmp_path / "d.py", "setagg_env.batch": tmp_path / "b.py"}
-    mods["setagg_env.dynamics"].write_text("def f():\n    from .batch import BatchCore\n")
-    assert _imports("setagg_env.dynamics", mods["setagg_env.dynamics"], mods) == {
-        "setagg_env.batch"
+    mods = {
+        "setagg_env.model.dynamics": tmp_path / "d.py",
+        "setagg_env.envs.batch": tmp_path / "b.py",
+    }
+    mods["setagg_env.model.dynamics"].write_text(
+        "def f():\n    from ..envs.batch import BatchCore\n"
+    )
+    assert _imports("setagg_env.model.dynamics", mods["setagg_env.model.dynamics"], mods) == {
+        "setagg_env.envs.batch"
     }

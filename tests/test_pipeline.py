@@ -1,4 +1,4 @@
-"""The action pipeline's contract (setagg_env.pipeline), one for every shell: validation,
+"""The action pipeline's contract (setagg_env.envs.pipeline), one for every shell: validation,
 clip flag before any correction, applied torque in info, effort on the applied torque, backends,
 seeds, registry ids and the sensed relative-velocity field."""
 
@@ -12,11 +12,11 @@ import pettingzoo
 import pytest
 
 import setagg_env as sa
-from setagg_env import _fast
-from setagg_env.batch import BatchCore
-from setagg_env.env import PETTINGZOO_ID, PETTINGZOO_ID_V0
-from setagg_env.gym_env import GYM_ID, GYM_ID_V0
-from setagg_env.pipeline import check_action
+from setagg_env.envs.batch import BatchCore
+from setagg_env.envs.env import PETTINGZOO_ID, PETTINGZOO_ID_V0
+from setagg_env.envs.gym_env import GYM_ID, GYM_ID_V0
+from setagg_env.envs.pipeline import check_action
+from setagg_env.kernels import rk4 as _fast
 
 needs_numba = pytest.mark.skipif(not _fast.ENABLED, reason="numba not installed")
 
@@ -182,7 +182,7 @@ def test_episode_scenario_replays_the_sampled_start():
 def test_components_are_injected():
     """The core takes its components in the constructor; an injected reward is called (the
     fused compiled path is only for the stock components)."""
-    from setagg_env.batch import Reward, Termination
+    from setagg_env.envs.batch import Reward, Termination
 
     base = BatchCore(scenario="fixed", randomize=True)
 
@@ -211,7 +211,7 @@ def test_components_are_injected():
 
 def test_safety_filter_option_in_every_shell():
     """``safety_filter=True`` reaches the pipeline of every shell and reports per agent."""
-    from setagg_env.vec_env import SetAggVecEnv
+    from setagg_env.envs.vec_env import SetAggVecEnv
 
     opts = {"scenario": "collision-star", "randomize": True, "safety_filter": True}
     p = sa.parallel_env(**opts)

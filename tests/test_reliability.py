@@ -20,11 +20,11 @@ from setagg_env import control as ctl
 from setagg_env import dynamics as dy
 from setagg_env import graphs as gr
 from setagg_env import sets as st
-from setagg_env.batch import BatchCore
-from setagg_env.gym_env import SetAggregationGymEnv
-from setagg_env.metrics import min_pair_distance
-from setagg_env.scenarios import Scenario
-from setagg_env.vec_env import SetAggVecEnv
+from setagg_env.envs.batch import BatchCore
+from setagg_env.envs.gym_env import SetAggregationGymEnv
+from setagg_env.envs.vec_env import SetAggVecEnv
+from setagg_env.model.metrics import min_pair_distance
+from setagg_env.scenarios.scenario import Scenario
 
 # ----------------------------------------------------------------------------- 1. validation
 

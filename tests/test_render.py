@@ -1,4 +1,4 @@
-"""Tests of setagg_env.render: pixels, shapes, colors, video writing."""
+"""Tests of setagg_env.rendering.render: pixels, shapes, colors, video writing."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest  # noqa: E402
 
 pytest.importorskip("pygame")
 
-from setagg_env.render import Frame, Renderer, agent_colors, save_video  # noqa: E402
+from setagg_env.rendering.render import Frame, Renderer, agent_colors, save_video  # noqa: E402
 
 BOUNDS = (-10.0, 10.0, -10.0, 10.0)
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from setagg_env import dynamics as dy
-from setagg_env import safety
-from setagg_env.batch import BatchCore
+from setagg_env.envs import safety
+from setagg_env.envs.batch import BatchCore
 
 SCENARIOS = ("collision-star", "collision-complete", "collision-switching")
 

@@ -19,8 +19,8 @@ from setagg_env import control as ctl
 from setagg_env import dynamics as dy
 from setagg_env import graphs as gr
 from setagg_env import metrics as mt
-from setagg_env import scenarios as scn
 from setagg_env import sets as st
+from setagg_env.scenarios import scenario as scn
 
 DATA = Path(__file__).parent / "data"
 

@@ -16,9 +16,9 @@ from setagg_env import control as ctl
 from setagg_env import dynamics as dy
 from setagg_env import graphs as gr
 from setagg_env import metrics as mt
-from setagg_env import scenarios as scn
 from setagg_env import sets as st
-from setagg_env import sim
+from setagg_env.scenarios import scenario as scn
+from setagg_env.simulation import sim
 
 # ----------------------------------------------------------------------------- fixtures
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import setagg_env as sa
-from setagg_env import _fast
 from setagg_env import control as ctl
 from setagg_env import metrics as mt
+from setagg_env.kernels import rk4 as _fast
 
 
 def jittered_grid(n: int, spacing: float = 1.0, seed: int = 0, E: int = 1) -> np.ndarray:

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 import setagg_env as sa
-from setagg_env import _fast, sim
 from setagg_env import control as ctl
 from setagg_env import dynamics as dy
 from setagg_env import graphs as gr
 from setagg_env import metrics as mt
 from setagg_env import sets as st
+from setagg_env.kernels import rk4 as _fast
+from setagg_env.simulation import sim
 
 PATHS = ["compiled", "numpy"] if _fast.ENABLED else ["numpy"]
 

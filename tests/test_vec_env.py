@@ -6,9 +6,9 @@ from stable_baselines3.common.env_checker import check_env  # noqa: F401  (impor
 from stable_baselines3.common.vec_env import VecMonitor
 
 from baselines.policies import ExpertPolicy
-from setagg_env.batch import BatchCore
-from setagg_env.env import parallel_env
-from setagg_env.vec_env import SetAggVecEnv, SetAggVectorEnv
+from setagg_env.envs.batch import BatchCore
+from setagg_env.envs.env import parallel_env
+from setagg_env.envs.vec_env import SetAggVecEnv, SetAggVectorEnv
 
 OPTS = dict(scenario="fixed", randomize=True, max_cycles=12)
 

@@ -1,7 +1,7 @@
 """PPO with parameter sharing on RLlib's new API stack (RLModule + Learner + EnvRunner).
 
 One policy, ``"shared"``, acts for every agent (``policy_mapping_fn -> "shared"``); the env is
-``setagg_env.env.parallel_env(scenario, **options)`` wrapped in RLlib's
+``setagg_env.envs.env.parallel_env(scenario, **options)`` wrapped in RLlib's
 ``ParallelPettingZooEnv``. Needs the ``rllib`` extra (``pip install -e ".[rllib]"``).
 
 Local::
@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="env option (see setagg_env.batch.EnvConfig), repeatable; YAML values, dotted keys "
+        help="env option (see setagg_env.envs.batch.EnvConfig), repeatable; YAML values, dotted keys "
         "nest: --option randomize=true --option reward.x0=2 --option sensed_slots=3",
     )
     p.add_argument(
@@ -146,7 +146,7 @@ def env_creator(env_config: dict[str, Any] | None = None):
     """RLlib env creator: ``ParallelPettingZooEnv(parallel_env(**env_config))``."""
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-    from setagg_env.env import parallel_env
+    from setagg_env.envs.env import parallel_env
 
     return ParallelPettingZooEnv(parallel_env(**dict(env_config or {})))
 

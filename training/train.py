@@ -4,7 +4,7 @@
 training/configs/default.yaml; ``--config FILE``, ``--option action=residual``,
 ``--set ppo.learning_rate=1e-4`` change it)
 
-Every agent of every env is one slot of :class:`setagg_env.vec_env.SetAggVecEnv` (parameter
+Every agent of every env is one slot of :class:`setagg_env.envs.vec_env.SetAggVecEnv` (parameter
 sharing); the env's ``action=`` map says what an action means. Training episodes come from the
 training seed split; the periodic validation (deterministic and stochastic) uses the validation
 split and keeps the best model folder in ``best/``; report results on the test split with
@@ -23,9 +23,9 @@ from typing import Any
 
 from baselines.evaluate import SEED_SPLITS, make_policy, rank_key, run_episodes, split_seeds
 from baselines.policies import ExpertPolicy, SB3Policy
+from setagg_env.envs.vec_env import SetAggVecEnv
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import parse_options
-from setagg_env.vec_env import SetAggVecEnv
 
 from .config import load_config, schema_defaults
 

@@ -55,7 +55,7 @@ def _norm(x: np.ndarray) -> np.ndarray:
 def ball_offset_factor(sq, radius):
     """``1 − r / max(‖d‖, r)`` from ``sq = ‖d‖²``, ``d = x − c``: the ball's offset is ``factor·d``
     (0 inside; the max keeps the centre finite). Elementwise: the one implementation, used on
-    arrays by the ball kernel and on scalars by the compiled core (:mod:`setagg_env._fast`)."""
+    arrays by the ball kernel and on scalars by the compiled core (:mod:`setagg_env.kernels.rk4`)."""
     return 1.0 - radius / np.maximum(np.sqrt(sq), radius)
 
 
@@ -300,7 +300,7 @@ class _PolytopeKernel(_Kernel):
 def segment_param(wx, wy, ex, ey, l2s):
     """Clipped parameter ``t ∈ [0, 1]`` of the point nearest to ``w`` on the segment ``t·e``
     (``l2s = ‖e‖²``, 1 for a degenerate edge). Elementwise: used on arrays by the polygon
-    kernels here and on scalars by the compiled env (:mod:`setagg_env._fast_env`)."""
+    kernels here and on scalars by the compiled env (:mod:`setagg_env.kernels.env_step`)."""
     return np.minimum(np.maximum((wx * ex + wy * ey) / l2s, 0.0), 1.0)
 
 

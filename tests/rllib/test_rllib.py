@@ -31,7 +31,7 @@ from ray.rllib.utils.pre_checks.env import check_multiagent_environments  # noqa
 
 from baselines.policies import ExpertPolicy  # noqa: E402
 from baselines.rllib_policy import RLlibPolicy, is_rllib_checkpoint, resolve_module_dir  # noqa: E402
-from setagg_env.env import parallel_env  # noqa: E402
+from setagg_env.envs.env import parallel_env  # noqa: E402
 from training import rllib_train  # noqa: E402
 
 pytestmark = [pytest.mark.rllib, pytest.mark.timeout(600)]

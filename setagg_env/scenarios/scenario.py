@@ -12,13 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from . import control as ctl
-from . import graphs as gr
-from . import metrics as mt
-from . import sets as st
-from ._validate import as_array, positive
-from .dynamics import Lagrangian, TwoLinkArm, dynamics_from_dict
-from .options import load_yaml_file
+from .. import graphs as gr
+from .. import sets as st
+from .._validate import as_array, positive
+from ..model import control as ctl
+from ..model import metrics as mt
+from ..model.dynamics import Lagrangian, TwoLinkArm, dynamics_from_dict
+from ..options import load_yaml_file
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -65,7 +65,7 @@ class Scenario:
             )
         if self.law is not None and not isinstance(self.law, ctl.Law):
             raise ValueError(
-                f"law must be a setagg_env.control.Law (SetAggregation, ModelBased, "
+                f"law must be a setagg_env.model.control.Law (SetAggregation, ModelBased, "
                 f"CollisionAvoiding) or None, got {self.law!r}"
             )
         if isinstance(self.sets, st.Set):
@@ -103,8 +103,8 @@ class Scenario:
         return self.dynamics.dim
 
     def core(self, shift: np.ndarray | None = None, backend: str = "auto"):
-        """The batched core (:class:`setagg_env.sim.Core`) of this scenario."""
-        from .sim import Core
+        """The batched core (:class:`setagg_env.simulation.sim.Core`) of this scenario."""
+        from ..simulation.sim import Core
 
         return Core(self.dynamics, self.sets, self.graph, shift=shift, backend=backend)
 

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from . import graphs as gr
-from . import metrics as mt
-from ._validate import positive
-from .scenarios import Scenario
+from .. import graphs as gr
+from .._validate import positive
+from ..model import metrics as mt
+from .scenario import Scenario
 
 __all__ = [
     "RANDOM_GRAPHS",

@@ -10,7 +10,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validate import as_array, positive_int
+from .._validate import as_array, positive_int
 
 PAPER_THETA = (1.301, 0.256, 0.096)
 
@@ -76,7 +76,7 @@ class Lagrangian:
 def arm_qdd_cs(t1, t2, t3, c, s, vx, vy, tx, ty):
     """The two-link arm's ``q̈ = M⁻¹(τ − C q̇)`` in closed form, elementwise, from ``c = cos q_y``
     and ``s = sin q_y``: the one implementation, called on arrays by :meth:`TwoLinkArm.accel`
-    (through :func:`arm_qdd`) and on scalars by the compiled core (:mod:`setagg_env._fast`).
+    (through :func:`arm_qdd`) and on scalars by the compiled core (:mod:`setagg_env.kernels.rk4`).
     Returns ``(q̈_x, q̈_y)``."""
     m11 = t1 + 2 * t2 * c
     m12 = t3 + t2 * c

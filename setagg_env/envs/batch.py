@@ -7,10 +7,10 @@ once, for every env and agent, with no Python loop over either.
 The core is assembled from components, each owning its numpy and numba paths and each
 injectable in the constructor (as Jumanji's environments take ``generator=``, ``reward_fn=``):
 the configuration (:class:`EnvConfig`), the episode generator
-(:class:`~setagg_env.generator.EpisodeGenerator`), the action pipeline
-(:class:`~setagg_env.pipeline.ActionPipeline`), the observation
-(:class:`~setagg_env.observation.Observation`, layout in :mod:`setagg_env.observation`), the
-reward and the termination (:mod:`setagg_env.reward`). :meth:`BatchCore.step` is one sequence
+(:class:`~setagg_env.scenarios.generator.EpisodeGenerator`), the action pipeline
+(:class:`~setagg_env.envs.pipeline.ActionPipeline`), the observation
+(:class:`~setagg_env.envs.observation.Observation`, layout in :mod:`setagg_env.envs.observation`), the
+reward and the termination (:mod:`setagg_env.envs.reward`). :meth:`BatchCore.step` is one sequence
 of their calls.
 """
 
@@ -21,26 +21,26 @@ from typing import Any
 
 import numpy as np
 
-from . import _fast
-from . import _fast_env as fe
-from . import control as ctl
-from . import graphs as gr
-from . import metrics as mt
-from . import sets as st
-from ._validate import positive, positive_int, seed_value
-from .actions import ActionContext, ActionMap, make_action_map
-from .generator import (
+from .. import graphs as gr
+from .. import sets as st
+from .._validate import positive, positive_int, seed_value
+from ..kernels import env_step as fe
+from ..kernels import rk4 as _fast
+from ..model import control as ctl
+from ..model import metrics as mt
+from ..scenarios.generator import (
     RANDOM_GRAPHS,
     EpisodeGenerator,
     Randomization,
     check_starts,
     min_separation_for,
 )
-from .generator import random_graph as _random_graph  # noqa: F401 - the old private name
+from ..scenarios.generator import random_graph as _random_graph  # noqa: F401 - the old private name
+from ..scenarios.scenario import Scenario, make_scenario
+from .actions import ActionContext, ActionMap, make_action_map
 from .observation import Observation, ObsLayout
 from .pipeline import ActionPipeline, check_action
 from .reward import Reward, RewardWeights, Termination, fast_x0
-from .scenarios import Scenario, make_scenario
 
 # --------------------------------------------------------------------------- options
 
@@ -77,6 +77,9 @@ class EnvConfig:
         return EnvConfig(**options)
 
 
+MAX_DEFAULT_CYCLES = 1e9  # the default horizon t_final/dt must stay an episode length
+
+
 def _resolve(cfg: EnvConfig) -> dict[str, Any]:
     """Checked, defaulted option values plus the scenario object."""
     sc: Scenario = make_scenario(cfg.scenario)
@@ -84,11 +87,17 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
     out: dict[str, Any] = {"scenario": sc, "law": law}
     out["dt"] = positive("dt", cfg.dt)
     out["substeps"] = positive_int("substeps", cfg.substeps)
-    out["max_cycles"] = (
-        max(1, int(round(sc.t_final / out["dt"])))
-        if cfg.max_cycles is None
-        else positive_int("max_cycles", cfg.max_cycles)
-    )
+    if cfg.max_cycles is None:
+        cycles = sc.t_final / out["dt"]
+        if not cycles <= MAX_DEFAULT_CYCLES:
+            raise ValueError(
+                f"dt={out['dt']!r} makes {cycles:.3g} control periods of the scenario's "
+                f"t_final={sc.t_final:g} s (at most {MAX_DEFAULT_CYCLES:g}): raise dt or set "
+                "max_cycles"
+            )
+        out["max_cycles"] = max(1, int(round(cycles)))
+    else:
+        out["max_cycles"] = positive_int("max_cycles", cfg.max_cycles)
     out["tau_max"] = positive("tau_max", cfg.tau_max)
     rw = cfg.reward
     out["reward"] = (
@@ -488,7 +497,7 @@ class BatchCore:
     def observe(
         self, A: np.ndarray | None = None, dtype: Any = np.float32, off: np.ndarray | None = None
     ) -> np.ndarray:
-        """Observations ``(E, n, obs_size)`` float32 (:mod:`setagg_env.observation`);
+        """Observations ``(E, n, obs_size)`` float32 (:mod:`setagg_env.envs.observation`);
         ``dtype=np.float64`` gives the same values unrounded (for exact reference checks).
         ``off``: :meth:`offset` of the current state, if already computed."""
         A = self.adjacency() if A is None else A
@@ -499,7 +508,7 @@ class BatchCore:
     def step(
         self, action: np.ndarray, checked: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """One control period for every env: the action pipeline (:mod:`setagg_env.pipeline`:
+        """One control period for every env: the action pipeline (:mod:`setagg_env.envs.pipeline`:
         validation, action map, clip, safety filter), the held torque integrated with swept
         collision detection, the bound check, then observation, reward and termination.
         Returns ``obs (E, n, d) float32, reward (E, n), terminated (E,), truncated (E,), info``.
@@ -592,7 +601,7 @@ class BatchCore:
         return obs, reward, info
 
     def action_context(self, A: np.ndarray | None = None) -> ActionContext:
-        """What an action map reads at the current state (:mod:`setagg_env.actions`)."""
+        """What an action map reads at the current state (:mod:`setagg_env.envs.actions`)."""
         return ActionContext(
             q=self.q,
             qd=self.qd,

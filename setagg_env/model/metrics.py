@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _fast
+from ..kernels import rk4 as _fast
 from . import control as ctl
 from .control import PAIR_SEARCH_MIN_N  # from this many agents on, pairs come from a k-d tree
 

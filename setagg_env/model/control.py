@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._validate import law_args, positive
+from .._validate import law_args, positive
 
 # ---------------------------------------------------------------------------- terms
 
@@ -116,7 +116,7 @@ def avoidance_pairs(q: np.ndarray, R: float, r: float) -> np.ndarray:
 
 def set_consensus_torque(k, qd, offset, disagree):
     """control1's ``−k q̇_i − (q_i − P_Xi(q_i)) − Σ_j a_ij (q_i − q_j)`` from its terms, elementwise
-    (arrays, or scalars in the compiled core :mod:`setagg_env._fast`); control3 subtracts the
+    (arrays, or scalars in the compiled core :mod:`setagg_env.kernels.rk4`); control3 subtracts the
     avoidance term from it."""
     return -k * qd - offset - disagree
 
@@ -150,7 +150,7 @@ class Law:
     ) -> np.ndarray:
         """The law with damping ``k`` and a gain ``g`` on its position terms (offset and
         disagreement), each a scalar or a per-agent array broadcasting to ``(..., n, 1)``:
-        the ``"gains"`` action map (:mod:`setagg_env.actions`) and the tuned expert.
+        the ``"gains"`` action map (:mod:`setagg_env.envs.actions`) and the tuned expert.
         ``k = self.k, g = 1`` is :meth:`from_terms`."""
         raise NotImplementedError
 

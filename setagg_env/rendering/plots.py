@@ -1,4 +1,4 @@
-"""The paper's figures from a :class:`~setagg_env.sim.Rollout`, written as PNGs (matplotlib, Agg).
+"""The paper's figures from a :class:`~setagg_env.simulation.sim.Rollout`, written as PNGs (matplotlib, Agg).
 
 Every function builds a :class:`matplotlib.figure.Figure` directly (no pyplot state, safe in
 threads and headless) and draws with collections, so 16 agents × 10^4 samples plot in well under
@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics as mt
-from . import sets as st
+from .. import sets as st
+from ..model import metrics as mt
 
 __all__ = [
     "PAPER_FIGURES",
@@ -113,7 +113,7 @@ def _block_min(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
 
 
 def _colors(n: int) -> np.ndarray:
-    """``(n, 3)`` float RGB, the same palette as :mod:`setagg_env.render`."""
+    """``(n, 3)`` float RGB, the same palette as :mod:`setagg_env.rendering.render`."""
     from .render import agent_colors
 
     return agent_colors(n).astype(np.float64) / 255.0

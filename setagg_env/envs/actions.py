@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from . import control as ctl
+from ..model import control as ctl
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from ._validate import seed_value
+from .._validate import seed_value
 from .batch import BatchCore, EnvConfig
 from .pipeline import check_action
 

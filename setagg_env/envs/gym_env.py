@@ -1,7 +1,7 @@
 """Gymnasium centralized env (``setagg_env/SetAggregationCentral-v1``): one controller for all agents.
 
-A thin shell over :class:`setagg_env.batch.BatchCore` with one environment, taking the same
-options as the PettingZoo env (:meth:`setagg_env.batch.EnvConfig.from_options`).
+A thin shell over :class:`setagg_env.envs.batch.BatchCore` with one environment, taking the same
+options as the PettingZoo env (:meth:`setagg_env.envs.batch.EnvConfig.from_options`).
 
 - Action: ``Box(low, high, (n·m,), float32)``, every agent's action, agent-major
   (``action.reshape(n, m)[i]`` is agent i's), meaning set by the ``action=`` option (default
@@ -19,7 +19,7 @@ options as the PettingZoo env (:meth:`setagg_env.batch.EnvConfig.from_options`).
   ``time``            1            ``steps / max_cycles`` in ``[0, 1]``
   ==================  ===========  ===========================================================
 
-- Reward: the mean over agents of the per-agent rewards (:class:`~setagg_env.batch.RewardWeights`).
+- Reward: the mean over agents of the per-agent rewards (:class:`~setagg_env.envs.batch.RewardWeights`).
 - Episode end: the env truncates itself after ``max_cycles`` steps (so the registration sets no
   ``max_episode_steps``); terminates on divergence (``info["diverged"]``) or, with
   ``terminate_on_collision=True``, on a collision.
@@ -38,7 +38,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from ._validate import seed_value
+from .._validate import seed_value
 from .batch import BatchCore, EnvConfig
 from .env import SceneRenderer
 
@@ -149,14 +149,14 @@ def register() -> None:
     if GYM_ID not in gymnasium.registry:
         gymnasium.register(
             id=GYM_ID,
-            entry_point="setagg_env.gym_env:SetAggregationGymEnv",
-            vector_entry_point="setagg_env.vec_env:SetAggVectorEnv",
+            entry_point="setagg_env.envs.gym_env:SetAggregationGymEnv",
+            vector_entry_point="setagg_env.envs.vec_env:SetAggVectorEnv",
         )
     if GYM_ID_V0 not in gymnasium.registry:
         gymnasium.register(
             id=GYM_ID_V0,
-            entry_point="setagg_env.gym_env:make_v0",
-            vector_entry_point="setagg_env.vec_env:make_vec_v0",
+            entry_point="setagg_env.envs.gym_env:make_v0",
+            vector_entry_point="setagg_env.envs.vec_env:make_vec_v0",
         )
 
 

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _fast_env as fe
-from . import control as ctl
+from ..kernels import env_step as fe
+from ..model import control as ctl
 
 __all__ = ["ObsLayout", "Observation"]
 

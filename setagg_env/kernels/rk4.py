@@ -2,12 +2,12 @@
 
 No law, projection or model is re-implemented here. The kernel is glue (loops, RK4 stage
 bookkeeping, the graph's neighbour sums) around the *same* Python functions the numpy path calls
-on arrays — :func:`setagg_env.dynamics.arm_qdd`, :func:`setagg_env.sets.ball_offset_factor`,
-:func:`setagg_env.sets.box_project`, :func:`setagg_env.control.set_consensus_torque` and
-:func:`setagg_env.control._barrier_factor` — compiled by numba for scalars. It covers the
+on arrays — :func:`setagg_env.model.dynamics.arm_qdd`, :func:`setagg_env.sets.ball_offset_factor`,
+:func:`setagg_env.sets.box_project`, :func:`setagg_env.model.control.set_consensus_torque` and
+:func:`setagg_env.model.control._barrier_factor` — compiled by numba for scalars. It covers the
 common case (two-link arm, balls and boxes, control1 / control3 with a given adjacency); every
 other combination, and every install without numba (``pip install setagg-env[fast]``), takes the
-numpy path of :class:`setagg_env.sim.Core`. ``SETAGG_NUMBA=0`` turns the kernel off.
+numpy path of :class:`setagg_env.simulation.sim.Core`. ``SETAGG_NUMBA=0`` turns the kernel off.
 
 Threads: envs are split across numba's threads (``prange``); ``numba.set_num_threads`` or
 ``NUMBA_NUM_THREADS`` choose how many. Pairs for control3's avoidance come from all pairs for
@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from . import control as ctl
-from . import dynamics as dy
-from . import sets as st
+from .. import sets as st
+from ..model import control as ctl
+from ..model import dynamics as dy
 
 try:  # optional accelerator
     import numba
@@ -117,7 +117,7 @@ def rk4_law(
     A: np.ndarray,
     trusted: bool = False,
 ):
-    """:meth:`setagg_env.sim.Core.rk4_law` for a supported law, ``q``/``qd (E, n, 2)``, ``A (n, n)``."""
+    """:meth:`setagg_env.simulation.sim.Core.rk4_law` for a supported law, ``q``/``qd (E, n, 2)``, ``A (n, n)``."""
     q = np.ascontiguousarray(q, dtype=np.float64)
     qd = np.ascontiguousarray(qd, dtype=np.float64)
     ptr, idx, w, deg = fp.csr(A, trusted)
@@ -161,7 +161,7 @@ def rk4_law(
 
 
 def rk4_hold(fp: FastPlan, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float):
-    """:meth:`setagg_env.sim.Core.rk4_hold` (torque held) for ``q``/``qd``/``tau (E, n, 2)``."""
+    """:meth:`setagg_env.simulation.sim.Core.rk4_hold` (torque held) for ``q``/``qd``/``tau (E, n, 2)``."""
     q = np.ascontiguousarray(q, dtype=np.float64)
     qd = np.ascontiguousarray(qd, dtype=np.float64)
     tau = np.ascontiguousarray(np.broadcast_to(tau, q.shape), dtype=np.float64)
@@ -182,7 +182,7 @@ def offset(fp: FastPlan, x: np.ndarray) -> np.ndarray:
 
 
 def min_pair_distance(q: np.ndarray) -> np.ndarray:
-    """Compiled :func:`setagg_env.metrics.min_pair_distance` for ``q (E, n, m)`` (all pairs)."""
+    """Compiled :func:`setagg_env.model.metrics.min_pair_distance` for ``q (E, n, m)`` (all pairs)."""
     q = np.ascontiguousarray(q, dtype=np.float64)
     n = q.shape[-2]
     big = q.shape[0] * n * n >= 16 * PARALLEL_MIN_AGENTS and q.shape[0] > 1

@@ -9,17 +9,17 @@ from typing import Any
 
 import numpy as np
 
-from . import _fast
-from . import control as ctl
-from ._validate import choice, positive
-from .metrics import min_pair_distance
+from .._validate import choice, positive
+from ..kernels import rk4 as _fast
+from ..model import control as ctl
+from ..model.metrics import min_pair_distance
 
 # ------------------------------------------------------------------------------- core
 
 
 def rk4(f: Any, t: float, q: np.ndarray, qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """One classical RK4 step of the second-order system ``q̈ = f(t, q, q̇)`` (the numpy
-    integrator; the compiled kernels of :mod:`setagg_env._fast` run the same stages in their own
+    integrator; the compiled kernels of :mod:`setagg_env.kernels.rk4` run the same stages in their own
     data layouts — per env, blocks of envs, one arm — pinned to this one by
     ``tests/test_speed_paths.py`` and justified by ``benchmarks/throughput.py``'s core rows)."""
     k1v = f(t, q, qd)
@@ -62,7 +62,7 @@ class Core:
         self.graph_fixed = bool(getattr(graph, "is_fixed", True))
         self._A0 = graph.adjacency(0.0) if self.graph_fixed else None
         self._time_varying = graph.kind == "time_varying"
-        # the compiled step (numba, optional: setagg_env._fast) where it covers model and sets
+        # the compiled step (numba, optional: setagg_env.kernels.rk4) where it covers model and sets
         self._fast = _fast.plan(model, sets) if shift is None and backend != "numpy" else None
 
     # -- pieces
@@ -84,7 +84,7 @@ class Core:
     # -- integrators
     def rk4_hold(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float):
         """One RK4 step of ``M q̈ + C q̇ = τ`` with ``τ`` held constant (compiled for the arm
-        when numba is installed: :func:`setagg_env._fast.rk4_hold`, same model function)."""
+        when numba is installed: :func:`setagg_env.kernels.rk4.rk4_hold`, same model function)."""
         if self._fast is not None and q.ndim == 3 and np.shape(q) == np.shape(qd):
             return _fast.rk4_hold(self._fast, q, qd, tau, h)
         acc = self.model.accel
@@ -103,7 +103,7 @@ class Core:
         the graph's weights vary continuously (then evaluated at the stage times).
 
         With numba installed, a supported law/model/sets (control1/control3, two-link arm,
-        balls and boxes) takes the compiled kernel of :mod:`setagg_env._fast`, which calls the
+        balls and boxes) takes the compiled kernel of :mod:`setagg_env.kernels.rk4`, which calls the
         same law, projection and model functions; anything else takes the numpy stages below."""
         if self._fast is not None and not self._time_varying and _fast.supports_law(law):
             a = self.adjacency(t) if A is None else A
@@ -496,7 +496,7 @@ def _checked_law(scenario: Any, law: ctl.Law | None) -> ctl.Law:
         raise ValueError("law is None and the scenario has no default law: pass law=")
     if not isinstance(law, ctl.Law):
         raise ValueError(
-            "law must be a setagg_env.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
+            "law must be a setagg_env.model.control.Law (SetAggregation, ModelBased, CollisionAvoiding), "
             f"got {law!r}"
         )
     return law

@@ -8,11 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from . import _fast_env as fe
-from . import control as ctl
-from . import metrics as mt
-from . import sets as st
-from ._validate import positive
+from .. import sets as st
+from .._validate import positive
+from ..kernels import env_step as fe
+from ..model import control as ctl
+from ..model import metrics as mt
 
 __all__ = ["Reward", "RewardWeights", "Termination", "fast_x0"]
 
@@ -190,7 +190,7 @@ def fast_x0(x0: Any, num: int = 360) -> Any:
     parts = getattr(x0, "_parts", None)
     if x0.dim != 2 or (parts is not None and len(parts) == 1):
         return x0
-    from .sets import ConvexPolygon
+    from ..sets import ConvexPolygon
 
     try:
         return ConvexPolygon(x0.outline(num=num)[:-1])

@@ -1,14 +1,14 @@
 """PettingZoo ParallelEnv for cooperative set aggregation (``setagg_v1``).
 
-A thin shell over :class:`setagg_env.batch.BatchCore` with one environment: arrays become
+A thin shell over :class:`setagg_env.envs.batch.BatchCore` with one environment: arrays become
 per-agent dicts at this boundary only. Agents ``agent_0 … agent_{n-1}``.
 
 Observation: float32 ``Box`` of size ``3m + K(2m+2) + S(2m+1) + p`` (layout in
-:mod:`setagg_env.batch`; ``S(m+1)`` with ``sensed_velocity=False``, the v0 layout). Action:
+:mod:`setagg_env.envs.batch`; ``S(m+1)`` with ``sensed_velocity=False``, the v0 layout). Action:
 ``Box(-1, 1, (m,), float32)`` whose meaning the ``action=`` option sets (default: torque
-``τ = τ_max·a``); the action pipeline (:mod:`setagg_env.pipeline`) flags a proposal outside the
+``τ = τ_max·a``); the action pipeline (:mod:`setagg_env.envs.pipeline`) flags a proposal outside the
 torque box with ``info["clipped"]`` and reports the applied torque in ``info["tau"]``. Reward: see
-:class:`setagg_env.batch.RewardWeights`.
+:class:`setagg_env.envs.batch.RewardWeights`.
 Episode end: truncation after ``max_cycles`` steps; termination on collision
 (``terminate_on_collision=True``) or divergence (``info["diverged"]``).
 """
@@ -23,7 +23,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from ._validate import seed_value
+from .._validate import seed_value
 from .batch import BatchCore, EnvConfig
 
 
@@ -169,7 +169,7 @@ class SetAggregationEnv(ParallelEnv):
 class SceneRenderer:
     """The drawing of one env of a :class:`BatchCore` (env index ``index``): sets (moved by the
     episode's shift), X_0, agents, current edges, trails. Shared by the PettingZoo and the
-    Gymnasium envs; the pygame :class:`~setagg_env.render.Renderer` is made on first use."""
+    Gymnasium envs; the pygame :class:`~setagg_env.rendering.render.Renderer` is made on first use."""
 
     def __init__(
         self, batch: BatchCore, render_mode: str | None, fps: int, trail: int = 60, index: int = 0
@@ -215,7 +215,7 @@ class SceneRenderer:
                 "render() called without render_mode; pass render_mode='rgb_array' or 'human'"
             )
             return None
-        from .render import Frame, Renderer
+        from ..rendering.render import Frame, Renderer
 
         b, e = self.batch, self.index
         if b.m != 2:
@@ -297,7 +297,7 @@ def _register_pettingzoo() -> None:
     for kind, fn in (("parallel", "parallel_env"), ("aec", "env")):
         registry = getattr(pettingzoo, f"{kind}_registry", {})
         if PETTINGZOO_ID not in registry:
-            register(kind, PETTINGZOO_ID, entry_point=f"setagg_env.env:{fn}")
+            register(kind, PETTINGZOO_ID, entry_point=f"setagg_env.envs.env:{fn}")
         if PETTINGZOO_ID_V0 not in registry:
             register(kind, PETTINGZOO_ID_V0, entry_point=_deprecated_v0(kind))
 

@@ -5,11 +5,11 @@ SB3 VecEnv, RLlib):
 
 1. :func:`check_action` validates the policy output once (numeric, not boolean, the exact shape,
    finite) — the only action validation of the project;
-2. the :class:`~setagg_env.actions.ActionMap` (``action=`` option) proposes a torque;
+2. the :class:`~setagg_env.envs.actions.ActionMap` (``action=`` option) proposes a torque;
 3. the proposal is clipped to the torque box ``[-τ_max, τ_max]^m``; ``info["clipped"]`` flags a
    proposal outside it (before any correction, whoever proposed it: the expert hands its raw
    torque to the env);
-4. the safety filter (``safety_filter=`` option, :mod:`setagg_env.safety`) corrects the clipped
+4. the safety filter (``safety_filter=`` option, :mod:`setagg_env.envs.safety`) corrects the clipped
    proposal; ``info["filter_active"]``, ``info["filter_correction"]`` (‖Δτ‖/τ_max) and
    ``info["filter_infeasible"]`` report it;
 5. the result, inside the box, is the applied torque ``info["tau"]``, held for ``dt``; the

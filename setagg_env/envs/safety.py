@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _fast, sim
-from . import dynamics as dy
+from ..kernels import rk4 as _fast
+from ..model import dynamics as dy
+from ..simulation import sim
 
 
 @dataclass
@@ -412,7 +413,7 @@ if _fast.ENABLED:
     @numba.njit(**_opts)
     def _anchor_torques(qy, vx, vy, px, py, th, A_brake, dt, cap, tau_max):
         """The two anchors of one arm: the speed-capped proposal and the braking backup
-        (:meth:`setagg_env.safety.SafetyFilter.anchors`). The inverse
+        (:meth:`setagg_env.envs.safety.SafetyFilter.anchors`). The inverse
         dynamics ``τ = M(α − q̈(0))`` come from the forward model alone: ``q̈(τ)`` is affine in τ, so
         ``M⁻¹``'s columns are ``q̈(e_k) − q̈(0)``."""
         a0x, a0y = _fast._arm_v(th[0], th[1], th[2], qy, vx, vy, 0.0, 0.0)

@@ -1,8 +1,8 @@
-"""Compiled observation and reward pieces of :class:`setagg_env.batch.BatchCore` (numba).
+"""Compiled observation and reward pieces of :class:`setagg_env.envs.batch.BatchCore` (numba).
 
 Loops over envs, agents and pairs that replace the per-step numpy glue (slot ordering, pair
-distances, the X₀ polygon distance, swept pair distances) when ``setagg_env._fast.ENABLED``
-(``SETAGG_NUMBA=0`` turns them off, and the numpy path of ``batch.py`` runs instead). Every
+distances, the X₀ polygon distance, swept pair distances) when ``setagg_env.kernels.rk4.ENABLED``
+(``SETAGG_NUMBA=0`` turns them off, and the numpy path of ``envs/batch.py`` runs instead). Every
 formula is an elementwise function below, called on scalars by the kernels and on arrays by
 the numpy path, so each stays one implementation.
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _fast
-from .sets import edge_cross, segment_param  # the polygon primitives (one implementation)
+from ..sets import edge_cross, segment_param  # the polygon primitives (one implementation)
+from . import rk4 as _fast
 
 ENABLED = _fast.ENABLED
 SORT_INSERTION_MAX_N = 64  # sensed slots: insertion sort up to this many agents, merge sort above
@@ -29,7 +29,7 @@ def swept_param(a, b):
 
 def reward_terms(d0, own, nbr, effort, n_col, success, dt, eps5, w):
     """The seven ``dt``-scaled reward terms (``r_x0 … r_success``) and their sum, before
-    ``global_mix`` (``w``: the :class:`~setagg_env.batch.RewardWeights` values x0, x0_log, own,
+    ``global_mix`` (``w``: the :class:`~setagg_env.envs.batch.RewardWeights` values x0, x0_log, own,
     nbr, effort, collision, success; ``eps5 = ε/5``)."""
     t0 = -w[0] * d0
     t1 = -w[1] * np.log1p(d0 / eps5)
@@ -113,7 +113,7 @@ if ENABLED:
 
     @numba.njit(**_opts)
     def observe(q, qd, off, A, params, K, S, SV, R2, out):
-        """Observations ``out (E, n, size)`` (layout of :mod:`setagg_env.batch`; any float
+        """Observations ``out (E, n, size)`` (layout of :mod:`setagg_env.envs.batch`; any float
         dtype): neighbours first by index, then the other agents by index (masked); sensed
         slots by distance, stable, with relative velocities when ``SV`` is 1."""
         E, n, m = q.shape

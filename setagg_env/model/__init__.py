@@ -1,0 +1,1 @@
+"""The paper's model: Lagrangian dynamics, the control laws and their potentials, metrics."""

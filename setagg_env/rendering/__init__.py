@@ -1,0 +1,1 @@
+"""Drawing: the pygame renderer (``render``) and the paper's matplotlib figures (``plots``)."""

@@ -1,0 +1,1 @@
+"""The batched core (``Core``) and ``simulate()``: the paper's closed loops, integrated."""
