@@ -7,7 +7,7 @@ All episodes of one policy run at once in a :class:`~setagg_env.envs.batch.Batch
 per episode, seeded with the same seeds for every policy. Metrics (per episode, then mean):
 success (at the end every agent within ε of X_0, pair spread below ε — dropped for
 collision-avoiding laws, whose agents must stay r apart — and no collision during the episode), final distance to X_0 (mean and 95th percentile), time to ε (first time from
-which success holds to the end), collisions and smallest pair distance, control energy
+which success holds to the end), collisions and the smallest swept pair distance (over the substep segments), control energy
 ∫‖τ‖² dt (summed over agents), and return (mean over agents).
 """
 
@@ -67,6 +67,8 @@ class EpisodeBatch:
     ret: np.ndarray
     diverged: np.ndarray
     clipped_frac: np.ndarray
+    filter_active_frac: np.ndarray  # NaN where the env has no safety filter
+    filter_infeasible: np.ndarray  # agent-steps where no certified action existed (backup applied)
     traj: np.ndarray  # (T, n, m) of episode 0
     t: np.ndarray
     shift0: np.ndarray  # episode 0's translation of the sets (m,)
@@ -84,6 +86,8 @@ class EpisodeBatch:
             "return_mean": float(self.ret.mean()),
             "diverged_rate": float(self.diverged.mean()),
             "clipped_frac": float(self.clipped_frac.mean()),
+            "filter_active_frac": float(self.filter_active_frac.mean()),
+            "filter_infeasible": float(self.filter_infeasible.sum()),
         }
 
 
@@ -118,6 +122,9 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     min_pair = np.full(E, np.inf)
     diverged = np.zeros(E, dtype=bool)
     clipped = np.zeros(E)
+    active = np.zeros(E)
+    infeasible = np.zeros(E, dtype=np.int64)
+    filtered = b.pipeline.safety_filter is not None
     traj, ts = [b.q[0].copy()], [0.0]
     last_dist = np.zeros(E)
     success_now = np.zeros(E, dtype=bool)
@@ -132,8 +139,11 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         col = info["collided"].any(-1) & alive
         collisions += col
         ever_collided |= col
-        min_pair = np.minimum(min_pair, np.where(alive, info["min_pair_dist"].min(-1), np.inf))
+        min_pair = np.minimum(min_pair, np.where(alive, info["swept_min_pair_dist"].min(-1), np.inf))
         clipped += np.where(alive, info["clipped"].mean(-1), 0.0)
+        if filtered:
+            active += np.where(alive, info["filter_active"].mean(-1), 0.0)
+            infeasible += np.where(alive, info["filter_infeasible"].sum(-1), 0)
         d0 = info["dist_to_x0"].max(-1)
         ok = b.at_target(d0, mt.max_pair_distance(b.q))
         t_now = b.t
@@ -156,6 +166,8 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         ret=ret,
         diverged=diverged,
         clipped_frac=clipped / max(steps, 1),
+        filter_active_frac=active / max(steps, 1) if filtered else np.full(E, np.nan),
+        filter_infeasible=infeasible,
         traj=np.asarray(traj),
         t=np.asarray(ts),
         shift0=b.shift[0, 0].copy(),
@@ -352,6 +364,7 @@ COLUMNS = [
     ("min_pair_dist", "min pair dist"),
     ("energy_mean", "energy"),
     ("return_mean", "return"),
+    ("filter_active_frac", "filter active"),
 ]
 
 
@@ -385,26 +398,32 @@ def plot_results(
     title: str = "",
     seed0: int | None = None,
 ) -> list[Path]:
-    """``metrics.png``: the metrics side by side (log scales where values span decades; a
-    time to ε never reached reads "not reached"); ``trajectories.png``: each policy's joint
-    trajectories on episode 0 with X₀ (zoomed in where the trajectories dwarf it)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(results)
-    panels = [
-        ("success_rate", "success rate", False),
-        ("final_dist_mean", "final distance to X₀ [rad]", True),
-        ("time_to_eps_mean", "time to ε [s]", False),
-        ("min_pair_dist", "smallest pair distance [rad]", True),
-        ("energy_mean", "energy Σ‖τ‖²dt [N²·m²·s]", True),
-        ("return_mean", "return (mean over agents)", False),
+    """``metrics.png`` (:func:`metrics_figure`) and ``trajectories.png``
+    (:func:`trajectories_figure`) into ``out``."""
+    return [
+        metrics_figure(results, out / "metrics.png", title),
+        trajectories_figure(results, batches, env_options, out / "trajectories.png", seed0),
     ]
+
+
+METRIC_PANELS = [
+    ("success_rate", "success rate", False),
+    ("final_dist_mean", "final distance to X₀ [rad]", True),
+    ("time_to_eps_mean", "time to ε [s]", False),
+    ("min_pair_dist", "smallest pair distance [rad]", True),
+    ("energy_mean", "energy Σ‖τ‖²dt [N²·m²·s]", True),
+    ("return_mean", "return (mean over agents)", False),
+]
+
+
+def metrics_figure(results: dict[str, dict[str, float]], path: Path, title: str = "") -> Path:
+    """The metrics side by side, one bar per policy (log scales where values span decades; a
+    time to ε never reached reads "not reached")."""
+    plt = _pyplot()
+    names = list(results)
     colors = [plt.cm.tab10(i % 10) for i in range(len(names))]
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
-    for ax, (k, lab, log) in zip(axes.ravel(), panels):
+    for ax, (k, lab, log) in zip(axes.ravel(), METRIC_PANELS):
         vals = np.array([results[nm][k] for nm in names], dtype=float)
         fin = np.isfinite(vals) & ((not log) | (vals > 0))
         ax.bar(np.flatnonzero(fin), vals[fin], color=[c for c, f in zip(colors, fin) if f])
@@ -425,45 +444,29 @@ def plot_results(
         ax.grid(axis="y", alpha=0.3, which="both")
     fig.suptitle(title or "evaluation", fontsize=10)
     fig.tight_layout()
-    p1 = out / "metrics.png"
-    fig.savefig(p1, dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
 
-    b = make_core(env_options, 1)
-    x0 = b.x0
+
+def trajectories_figure(
+    results: dict[str, dict[str, float]],
+    batches: dict[str, EpisodeBatch],
+    env_options: dict[str, Any],
+    path: Path,
+    seed0: int | None = None,
+) -> Path:
+    """Each policy's joint trajectories on episode 0 with X₀ (an inset around X₀ where the
+    trajectories dwarf it)."""
+    plt = _pyplot()
+    names = list(results)
+    x0 = make_core(env_options, 1).x0
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False)
     for ax, nm in zip(axes[0], names):
         tr = batches[nm].traj
         if tr.shape[-1] == 2:
-            o = None
-            if hasattr(x0, "outline"):
-                o = x0.outline() + batches[nm].shift0  # X0 moved with episode 0's sets
-            n = tr.shape[1]
-            cmap = plt.cm.tab10 if n <= 10 else plt.cm.tab20
-            for i in range(n):
-                c = cmap(i % cmap.N)
-                ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.9, color=c)
-                ax.plot(tr[0, i, 0], tr[0, i, 1], "x", ms=5, color=c)
-                ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=6, color=c, mec="k", zorder=4)
-            if o is not None:
-                ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35, zorder=3, label="X₀")
-                ax.plot(o[:, 0], o[:, 1], color="darkgreen", lw=1.5, zorder=3)
-                span = np.ptp(tr.reshape(-1, 2), axis=0).max()
-                size = max(np.ptp(o, axis=0).max(), 1e-9)
-                if span > 15 * size:  # X0 would vanish: an inset around it
-                    ins = ax.inset_axes([0.62, 0.62, 0.36, 0.36])
-                    ins.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35)
-                    for i in range(n):
-                        ins.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8, color=cmap(i % cmap.N))
-                    c0 = o.mean(0)
-                    ins.set_xlim(c0[0] - 1.5 * size, c0[0] + 1.5 * size)
-                    ins.set_ylim(c0[1] - 1.5 * size, c0[1] + 1.5 * size)
-                    ins.set_title("near X₀", fontsize=7)
-                    ins.tick_params(labelsize=6)
-            ax.set_aspect("equal", "datalim")
-            ax.set_xlabel("q₁ [rad]")
-            ax.set_ylabel("q₂ [rad]")
-            ax.legend(loc="lower left", fontsize=7)
+            o = x0.outline() + batches[nm].shift0 if hasattr(x0, "outline") else None
+            _draw_trajectories(ax, tr, o)
         ep = f"episode 0 (seed {seed0})" if seed0 is not None else "episode 0"
         ax.set_title(
             f"{nm}\n{ep}; success over all episodes {results[nm]['success_rate']:.2f}\n"
@@ -471,10 +474,68 @@ def plot_results(
             fontsize=8,
         )
     fig.tight_layout()
-    p2 = out / "trajectories.png"
-    fig.savefig(p2, dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    return [p1, p2]
+    return path
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _draw_trajectories(ax: Any, tr: np.ndarray, o: np.ndarray | None) -> None:
+    """Trajectories ``tr (T, n, 2)`` and X₀'s outline ``o`` (moved with the episode's sets)."""
+    plt = _pyplot()
+    n = tr.shape[1]
+    cmap = plt.cm.tab10 if n <= 10 else plt.cm.tab20
+    for i in range(n):
+        c = cmap(i % cmap.N)
+        ax.plot(tr[:, i, 0], tr[:, i, 1], lw=0.9, color=c)
+        ax.plot(tr[0, i, 0], tr[0, i, 1], "x", ms=5, color=c)
+        ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=6, color=c, mec="k", zorder=4)
+    if o is not None:
+        ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35, zorder=3, label="X₀")
+        ax.plot(o[:, 0], o[:, 1], color="darkgreen", lw=1.5, zorder=3)
+        span = np.ptp(tr.reshape(-1, 2), axis=0).max()
+        size = max(np.ptp(o, axis=0).max(), 1e-9)
+        if span > 15 * size:  # X0 would vanish: an inset around it
+            ins = ax.inset_axes([0.62, 0.62, 0.36, 0.36])
+            ins.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35)
+            for i in range(n):
+                ins.plot(tr[:, i, 0], tr[:, i, 1], lw=0.8, color=cmap(i % cmap.N))
+            c0 = o.mean(0)
+            ins.set_xlim(c0[0] - 1.5 * size, c0[0] + 1.5 * size)
+            ins.set_ylim(c0[1] - 1.5 * size, c0[1] + 1.5 * size)
+            ins.set_title("near X₀", fontsize=7)
+            ins.tick_params(labelsize=6)
+    ax.set_aspect("equal", "datalim")
+    ax.set_xlabel("q₁ [rad]")
+    ax.set_ylabel("q₂ [rad]")
+    ax.legend(loc="lower left", fontsize=7)
+
+
+FILTER_MODES = ("config", "off", "on", "both")
+
+
+def filter_variants(env_options: dict[str, Any], mode: str) -> list[tuple[str, dict[str, Any]]]:
+    """``(name suffix, env options)`` per safety-filter setting a policy is evaluated under:
+    ``config`` as the options say, ``off``, ``on`` (the options' filter parameters, else the
+    defaults) or ``both`` (off, then on: the rows side by side). Filtered rows end in
+    ``" + filter"``."""
+    if mode not in FILTER_MODES:
+        raise ValueError(f"safety_filter mode must be one of {list(FILTER_MODES)}, got {mode!r}")
+    cur = env_options.get("safety_filter", False)
+    param = cur if cur not in (False, None) else True
+    off = ("", {**env_options, "safety_filter": False})
+    on = (" + filter", {**env_options, "safety_filter": param})
+    if mode == "config":
+        return [on if cur not in (False, None) else off]
+    return {"off": [off], "on": [on], "both": [off, on]}[mode]
 
 
 def evaluate(
@@ -485,9 +546,12 @@ def evaluate(
     split: str = "test",
     out: Path | None = None,
     progress: bool = True,
+    safety_filter: str = "config",
 ) -> dict[str, dict[str, float]]:
-    """Run every policy on the same seeded episodes; write tables and figures to ``out``."""
+    """Run every policy on the same seeded episodes, under each setting of
+    :func:`filter_variants`; write tables and figures to ``out``."""
     seeds = split_seeds(split, episodes, offset=seed)
+    variants = filter_variants(env_options, safety_filter)
     results: dict[str, dict[str, float]] = {}
     batches: dict[str, EpisodeBatch] = {}
     try:
@@ -497,25 +561,26 @@ def evaluate(
     it = tqdm(policies, desc="policies", disable=not progress) if tqdm else policies
     for spec in it:
         pol = make_policy(spec, env_options, tune_seeds=split_seeds("train", min(episodes, 20)))
-        name = getattr(pol, "name", spec)
-        if name in results:
-            name = f"{name}#{len(results)}"
-        eb = run_episodes(pol, seeds, env_options)
-        batches[name] = eb
-        results[name] = eb.summary()
-        if name == "tuned-expert":
-            results[name]["k"] = pol.law.k
-            results[name]["position_gain"] = pol.position_gain
+        for suffix, opts in variants:
+            name = getattr(pol, "name", spec) + suffix
+            if name in results:
+                name = f"{name}#{len(results)}"
+            eb = run_episodes(pol, seeds, opts)
+            batches[name] = eb
+            results[name] = eb.summary()
+            if getattr(pol, "name", spec) == "tuned-expert":
+                results[name]["k"] = pol.law.k
+                results[name]["position_gain"] = pol.position_gain
     if out is not None:
         b = make_core(env_options, 1)
         header = (
             f"Scenario `{b.scenario.name}`, {episodes} {split} episodes (seeds {seeds[0]}…{seeds[-1]}), "
             f"eps = {b.eps}, tau_max = {b.tau_max}, dt = {b.dt}, horizon = {b.max_cycles * b.dt:g} s, "
-            f"randomize = {env_options.get('randomize', False)}"
+            f"randomize = {env_options.get('randomize', False)}, safety filter = {safety_filter}"
         )
         md = write_table(results, out, header)
         ttl = header.replace("`", "").replace(", eps = ", "\neps = ")
-        plot_results(results, batches, env_options, out, title=ttl, seed0=seeds[0])
+        plot_results(results, batches, variants[0][1], out, title=ttl, seed0=seeds[0])
         print(md)
     return results
 
@@ -563,6 +628,12 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="env option key=value (YAML value), repeatable",
     )
+    ap.add_argument(
+        "--safety-filter",
+        default="config",
+        choices=FILTER_MODES,
+        help="evaluate with the safety filter as the options say, off, on, or both side by side",
+    )
     ap.add_argument("--out", default="runs/eval", help="output folder for tables and figures")
     args = ap.parse_args(argv)
     one_thread()
@@ -584,6 +655,7 @@ def main(argv: list[str] | None = None) -> int:
             args.seed,
             args.split,
             Path(args.out),
+            safety_filter=args.safety_filter,
         )
     except ValueError as exc:
         print(f"error: {exc}")

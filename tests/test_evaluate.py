@@ -67,3 +67,52 @@ def test_front_grid_and_expert_spec_on_the_command_line(tmp_path, capsys):
 def test_bad_cli_input_is_refused_naming_it(argv, match, capsys, tmp_path):
     assert main([*argv, "--episodes", "1", "--out", str(tmp_path)]) == 2
     assert match in capsys.readouterr().out
+
+
+COLL = dict(scenario="collision-star", randomize=True, max_cycles=40)
+
+
+def test_filter_rows_side_by_side_and_the_swept_closest_pair(tmp_path, capsys):
+    """``--safety-filter both``: every policy unfiltered, then filtered; the filtered expert
+    keeps r while the unfiltered one does not (seeded), and the closest pair reported is the
+    swept one (≤ the end-of-period distances a manual rollout sees)."""
+
+    from baselines.evaluate import make_core, make_policy, run_episodes
+
+    rc = main(["--scenario", "collision-star", "--randomize", "--option", "max_cycles=40",
+               "--policy", "expert", "--safety-filter", "both", "--episodes", "3",
+               "--out", str(tmp_path)])  # fmt: skip
+    assert rc == 0
+    rows = capsys.readouterr().out
+    names = [ln.split("|")[1].strip() for ln in rows.splitlines() if ln.startswith("| expert")]
+    assert names == ["expert", "expert + filter"]
+    seeds = split_seeds("test", 3)
+    pol = make_policy("expert", COLL)
+    on = run_episodes(pol, seeds, {**COLL, "safety_filter": True}).summary()
+    off = run_episodes(pol, seeds, COLL).summary()
+    assert on["collisions_mean"] == 0 and on["min_pair_dist"] >= 0.2
+    assert off["collisions_mean"] > 0 and off["min_pair_dist"] < 0.2
+    assert 0 < on["filter_active_frac"] <= 1 and math.isnan(off["filter_active_frac"])
+    b = make_core({**COLL, "action": "torque"}, 3)
+    b.reset(seeds=seeds)
+    pol.reset(seeds[0])
+    obs, ends, swept = b.observe(), [], []
+    for _ in range(40):
+        obs, *_, info = b.step(pol.act_batch(obs))
+        ends.append(info["min_pair_dist"].min())
+        swept.append(info["swept_min_pair_dist"].min())
+    assert off["min_pair_dist"] == min(swept) < min(ends)
+
+
+def test_filter_mode_is_checked():
+    from baselines.evaluate import filter_variants
+
+    with pytest.raises(ValueError, match="safety_filter mode must be one of"):
+        filter_variants(COLL, "maybe")
+    assert [s for s, _ in filter_variants({**COLL, "safety_filter": {"v_max": 1.5}}, "both")] == [
+        "",
+        " + filter",
+    ]
+    assert filter_variants({**COLL, "safety_filter": {"v_max": 1.5}}, "on")[0][1][
+        "safety_filter"
+    ] == {"v_max": 1.5}
