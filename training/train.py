@@ -127,6 +127,31 @@ def _commit() -> str:
     return code_commit()
 
 
+def _write_eval_csv(path: Path, rows: list[dict[str, float]]) -> None:
+    """All validation rows so far, the last row's keys as the header."""
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[-1]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _eval_line(row: dict[str, float], steps: int, stochastic: bool) -> str:
+    """The log line of one validation row."""
+    extra = ""
+    if stochastic:
+        extra = (
+            f" | stochastic: success {row['stoch_success_rate']:.2f}, time to eps "
+            f"{fmt(row['stoch_time_to_eps_mean'])} s"
+        )
+    return (
+        f"[{row['wall_s']:6.0f}s] {steps:>10d} agent-steps: success "
+        f"{row['success_rate']:.2f}, time to eps {fmt(row['time_to_eps_mean'])} s, "
+        f"energy {fmt(row['energy_mean'])}, final dist {fmt(row['final_dist_mean'])}"
+        + (f", margin {row['margin']:.3f}" if "margin" in row else "")
+        + extra
+    )
+
+
 def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -184,24 +209,8 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             if self.best is None or key > self.best:
                 self.best = key
                 save_model(self.model, out / "best", "model", {**cfg, "seed": seed})
-            with open(out / "eval.csv", "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(self.rows[-1]))
-                w.writeheader()
-                w.writerows(self.rows)
-            extra = ""
-            if cfg["eval_stochastic"]:
-                extra = (
-                    f" | stochastic: success {row['stoch_success_rate']:.2f}, time to eps "
-                    f"{fmt(row['stoch_time_to_eps_mean'])} s"
-                )
-            print(
-                f"[{row['wall_s']:6.0f}s] {self.num_timesteps:>10d} agent-steps: success "
-                f"{s['success_rate']:.2f}, time to eps {fmt(s['time_to_eps_mean'])} s, "
-                f"energy {fmt(s['energy_mean'])}, final dist {fmt(s['final_dist_mean'])}"
-                + (f", margin {row['margin']:.3f}" if "margin" in row else "")
-                + extra,
-                flush=True,
-            )
+            _write_eval_csv(out / "eval.csv", self.rows)
+            print(_eval_line(row, self.num_timesteps, cfg["eval_stochastic"]), flush=True)
 
         def _on_step(self) -> bool:
             if self.n_calls % every == 0:
@@ -212,6 +221,100 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             return True
 
     return EvalVsExpert()
+
+
+def _tensorboard_dir(out: Path) -> str | None:
+    """``out/tb`` where tensorboard is installed, else None (no logging)."""
+    try:
+        import tensorboard  # noqa: F401
+
+        return str(out / "tb")
+    except ImportError:
+        return None
+
+
+def _resume_model(resume: str, venv: Any) -> Any:
+    """The checkpoint ``resume`` on ``venv``, with the observation statistics saved beside it."""
+    from baselines.policies import load_sb3
+
+    model = load_sb3(resume)
+    model.set_env(venv)
+    pkl = Path(resume).with_name("vecnormalize.pkl")
+    vn = _normalizer(model)
+    if vn is not None and pkl.is_file():  # continue from the saved statistics
+        from baselines.policies import load_normalizer
+
+        saved = load_normalizer(pkl)
+        vn.obs_rms, vn.ret_rms = saved.obs_rms, saved.ret_rms
+    return model
+
+
+def _warm_start(
+    model: Any, cfg: dict[str, Any], seed: int, progress: bool, t_start: float
+) -> dict[str, Any]:
+    """Behaviour cloning of the expert (then DAgger rounds) into ``model``; returns its info."""
+    from baselines.evaluate import make_core
+
+    from .imitation import action_error, behaviour_clone, collect_demos
+
+    demo_seeds = split_seeds("train", cfg["bc_episodes"], offset=500_000 + 1000 * seed)
+    demos = collect_demos(cfg["env"], demo_seeds, gamma=cfg["ppo"]["gamma"])
+    held = collect_demos(cfg["env"], split_seeds("train", 4, offset=900_000 + 1000 * seed))
+    before = action_error(model, held["obs"], held["act"])
+    bc = behaviour_clone(
+        model,
+        demos,
+        epochs=cfg["bc_epochs"],
+        lr=cfg["bc_lr"],
+        log_std=cfg["bc_log_std"],
+        seed=seed,
+        progress=progress,
+    )
+    if cfg["dagger_rounds"] > 0:
+        from .imitation import dagger
+
+        teacher = ExpertPolicy(make_core({**cfg["env"], "action": "torque"}, 1))
+        dagger(
+            model,
+            teacher,
+            cfg["env"],
+            split_seeds("train", cfg["dagger_episodes"], offset=600_000 + 1000 * seed),
+            demos,
+            rounds=cfg["dagger_rounds"],
+            epochs=cfg["dagger_epochs"],
+            lr=cfg["bc_lr"],
+            seed=seed,
+            progress=progress,
+        )
+    after = action_error(model, held["obs"], held["act"])
+    info = {
+        **bc,
+        "heldout_action_mse_before": before,
+        "heldout_action_mse_after": after,
+        "demo_samples": int(len(demos["act"])),
+        "seconds": time.time() - t_start,
+    }
+    print(
+        f"behaviour cloning + {cfg['dagger_rounds']} DAgger round(s): held-out action MSE {before:.4f} -> {after:.4f} "
+        f"({len(demos['act'])} samples, {time.time() - t_start:.0f} s)"
+    )
+    return info
+
+
+def _callbacks(cfg: dict[str, Any], out: Path, n_slots: int, seed: int) -> Any:
+    """Validation (with best-model selection) and periodic checkpoints in ``out/checkpoints``."""
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    return CallbackList(
+        [
+            _callback(cfg, out, n_slots, seed),
+            CheckpointCallback(
+                save_freq=max(1, cfg["eval_every"] // n_slots),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+            ),
+        ]
+    )
 
 
 def train(
@@ -226,7 +329,6 @@ def train(
     selected on validation: ``model.zip``, ``vecnormalize.pkl``, ``config.yaml``), ``eval.csv``
     and ``train_info.json``."""
     import torch as th
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     th.set_num_threads(threads)
     from baselines.evaluate import make_core
@@ -236,87 +338,20 @@ def train(
     (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
     venv = make_vec_env(cfg, seed)
     n_slots = venv.num_envs
-    try:
-        import tensorboard  # noqa: F401
-
-        tb = str(out / "tb")
-    except ImportError:
-        tb = None
+    tb = _tensorboard_dir(out)
     t_start = time.time()
     info: dict[str, Any] = {}
     if resume:
-        from baselines.policies import load_sb3
-
-        model = load_sb3(resume)
-        model.set_env(venv)
-        pkl = Path(resume).with_name("vecnormalize.pkl")
-        vn = _normalizer(model)
-        if vn is not None and pkl.is_file():  # continue from the saved statistics
-            from baselines.policies import load_normalizer
-
-            saved = load_normalizer(pkl)
-            vn.obs_rms, vn.ret_rms = saved.obs_rms, saved.ret_rms
+        model = _resume_model(resume, venv)
     else:
         model = build_model(cfg, venv, seed, tb)
         torque = (cfg["env"].get("action") or "torque") in ("torque", {"type": "torque"})
         if cfg["bc_episodes"] > 0 and torque:
-            from .imitation import action_error, behaviour_clone, collect_demos
-
-            demo_seeds = split_seeds("train", cfg["bc_episodes"], offset=500_000 + 1000 * seed)
-            demos = collect_demos(cfg["env"], demo_seeds, gamma=cfg["ppo"]["gamma"])
-            held = collect_demos(cfg["env"], split_seeds("train", 4, offset=900_000 + 1000 * seed))
-            before = action_error(model, held["obs"], held["act"])
-            bc = behaviour_clone(
-                model,
-                demos,
-                epochs=cfg["bc_epochs"],
-                lr=cfg["bc_lr"],
-                log_std=cfg["bc_log_std"],
-                seed=seed,
-                progress=progress,
-            )
-            if cfg["dagger_rounds"] > 0:
-                from .imitation import dagger
-
-                teacher = ExpertPolicy(make_core({**cfg["env"], "action": "torque"}, 1))
-                dagger(
-                    model,
-                    teacher,
-                    cfg["env"],
-                    split_seeds("train", cfg["dagger_episodes"], offset=600_000 + 1000 * seed),
-                    demos,
-                    rounds=cfg["dagger_rounds"],
-                    epochs=cfg["dagger_epochs"],
-                    lr=cfg["bc_lr"],
-                    seed=seed,
-                    progress=progress,
-                )
-            after = action_error(model, held["obs"], held["act"])
-            info["bc"] = {
-                **bc,
-                "heldout_action_mse_before": before,
-                "heldout_action_mse_after": after,
-                "demo_samples": int(len(demos["act"])),
-                "seconds": time.time() - t_start,
-            }
-            print(
-                f"behaviour cloning + {cfg['dagger_rounds']} DAgger round(s): held-out action MSE {before:.4f} -> {after:.4f} "
-                f"({len(demos['act'])} samples, {time.time() - t_start:.0f} s)"
-            )
-    cbs = CallbackList(
-        [
-            _callback(cfg, out, n_slots, seed),
-            CheckpointCallback(
-                save_freq=max(1, cfg["eval_every"] // n_slots),
-                save_path=str(out / "checkpoints"),
-                name_prefix="model",
-            ),
-        ]
-    )
+            info["bc"] = _warm_start(model, cfg, seed, progress, t_start)
     remaining = cfg["timesteps"] - (model.num_timesteps if resume else 0)
     model.learn(
         total_timesteps=max(remaining, 1),
-        callback=cbs,
+        callback=_callbacks(cfg, out, n_slots, seed),
         progress_bar=progress,
         reset_num_timesteps=not resume,
         tb_log_name=cfg["algo"],
