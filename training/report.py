@@ -72,6 +72,16 @@ def run_model(run: Path, which: str = "best") -> Path:
     return p
 
 
+def _save_figure(fig: Any, path: Path) -> None:
+    """Lay out, write ``path`` (120 dpi) and close ``fig``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def learning_curves(
     groups: dict[str, list[Path]], expert: dict[str, float], title: str, path: Path
 ) -> None:
@@ -135,29 +145,12 @@ def learning_curves(
     axes[2].set_title("validation energy of the applied torque")
     axes[1].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
-def front_figure(
-    grid: list[dict[str, Any]],
-    expert: dict[str, float],
-    tuned: dict[str, Any],
-    learned: dict[str, list[dict[str, float]]],
-    title: str,
-    path: Path,
-) -> None:
-    """Time to ε against energy: every grid point (marker by law, colour by success), the
-    front of the points with success ≥ the paper's expert's, the paper's and the tuned expert,
-    and each learned group (mean ± std over seeds)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8.5, 7))
+def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
+    """Every grid point that reached ε (marker by law, colour by success) and the front of the
+    points with success ≥ ``min_success``; returns the last scatter (for the colour bar)."""
     markers = {"control1": "o", "control2": "s", "control3": "^"}
     ok = [r for r in grid if np.isfinite(r["time_to_eps_mean"])]
     sc = None
@@ -177,7 +170,7 @@ def front_figure(
             label=f"{law} grid (k × position gain)",
             zorder=2,
         )
-    front = pareto(grid, min_success=expert["success_rate"])
+    front = pareto(grid, min_success=min_success)
     if front:
         ax.step(
             [r["energy_mean"] for r in front],
@@ -186,9 +179,13 @@ def front_figure(
             color="0.3",
             lw=1.2,
             zorder=1,
-            label=f"front (success ≥ {expert['success_rate']:.2f})",
+            label=f"front (success ≥ {min_success:.2f})",
         )
-    n_fail = len(grid) - len(ok)
+    return sc
+
+
+def _draw_experts(ax: Any, expert: dict[str, float], tuned: dict[str, Any]) -> None:
+    """The paper's expert (star) and the tuned expert (plus)."""
     ax.plot(
         expert["energy_mean"],
         expert["time_to_eps_mean"],
@@ -209,6 +206,10 @@ def front_figure(
         zorder=4,
         label=f"tuned expert ({tuned['law']}, k={tuned['k']:g}, gain {tuned['position_gain']:g})",
     )
+
+
+def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
+    """Each learned group: every seed that reached ε, and their mean ± std."""
     for gi, (name, rows) in enumerate(learned.items()):
         e = np.array([r["energy_mean"] for r in rows])
         t = np.array([r["time_to_eps_mean"] for r in rows])
@@ -232,6 +233,29 @@ def front_figure(
             zorder=5,
             label=f"learned: {name} (mean ± std, {ng} seed{'s' * (ng > 1)})",
         )
+
+
+def front_figure(
+    grid: list[dict[str, Any]],
+    expert: dict[str, float],
+    tuned: dict[str, Any],
+    learned: dict[str, list[dict[str, float]]],
+    title: str,
+    path: Path,
+) -> None:
+    """Time to ε against energy: every grid point (marker by law, colour by success), the
+    front of the points with success ≥ the paper's expert's, the paper's and the tuned expert,
+    and each learned group (mean ± std over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8.5, 7))
+    sc = _draw_grid(ax, grid, expert["success_rate"])
+    n_fail = sum(1 for r in grid if not np.isfinite(r["time_to_eps_mean"]))
+    _draw_experts(ax, expert, tuned)
+    _draw_learned(ax, learned)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("control energy Σ‖τ‖² dt of the applied torque [N²·m²·s]")
@@ -250,10 +274,7 @@ def front_figure(
         axis.set_minor_formatter(ScalarFormatter() if axis is ax.yaxis else plt.NullFormatter())
     ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5)))
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
 def _row_md(name: str, vals: list[dict[str, float]]) -> str:
@@ -268,6 +289,187 @@ def _row_md(name: str, vals: list[dict[str, float]]) -> str:
         else:
             cells.append(fmt(fin.mean()))
     return f"| {name} | " + " | ".join(cells) + " |"
+
+
+def _tune_expert(
+    env_opts: dict[str, Any],
+    sc: Any,
+    train_seeds: list[int],
+    val: list[int],
+    k_grid,
+    gain_grid,
+    t0: float,
+) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
+    """The analytic front on the training seeds, its best point and that point as the tuned
+    expert (with its validation summary): ``(grid_train, best, tuned)``; ``t0``: the report's
+    start, for the elapsed time printed."""
+    print(f"analytic front on {len(train_seeds)} training seeds (tuning) ...", flush=True)
+    grid_train = analytic_front(env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid)
+    best = max(grid_train, key=rank_key)
+    tuned_pol = expert_from_params(sc, {k: best[k] for k in ("law", "k", "position_gain")})
+    tuned_pol.env_action = "torque"
+    tuned = {
+        **{k: best[k] for k in ("law", "k", "position_gain", "spec")},
+        "train": {k: best[k] for k in METRICS},
+        "validation": run_episodes(tuned_pol, val, env_opts).summary(),
+    }
+    print(f"tuned expert: {best['spec']} ({time.time() - t0:.0f} s)", flush=True)
+    return grid_train, best, tuned
+
+
+def _baseline_rows(
+    env_opts: dict[str, Any], test: list[int], baselines: list[str] | None, tuned: dict[str, Any]
+) -> tuple[dict[str, list[dict[str, float]]], dict[str, float]]:
+    """Table rows of the paper's expert, the tuned expert and the baselines on the test seeds;
+    returns ``(rows, expert summary)``."""
+    rows: dict[str, list[dict[str, float]]] = {}
+    for spec in baselines or ["expert", "zero", "random"]:
+        pol = make_policy(spec, env_opts)
+        rows[pol.name] = [run_episodes(pol, test, env_opts).summary()]
+    expert = rows.get(
+        "expert", [run_episodes(make_policy("expert", env_opts), test, env_opts).summary()]
+    )[0]
+    rows = {"expert": [expert], f"tuned expert ({tuned['spec']})": [tuned["test"]], **rows}
+    return rows, expert
+
+
+def _learned_groups(
+    env_opts: dict[str, Any],
+    groups: dict[str, list[Path]],
+    test: list[int],
+    grid: list[dict[str, Any]],
+    which: str,
+) -> dict[str, list[dict[str, Any]]]:
+    """Each group's model of each run on the test seeds, with its margin against ``grid``
+    (``summary["target"]``)."""
+    learned: dict[str, list[dict[str, Any]]] = {}
+    for name, runs in groups.items():
+        per = []
+        for r in runs:
+            pol = make_policy(str(run_model(r, which)), env_opts)
+            s = run_episodes(pol, test, env_opts).summary()
+            s["target"] = beats_front(s, grid)
+            per.append(s)
+            f = s["target"]
+            w = f["worst"]
+            print(
+                f"{name} {r.name}: success {s['success_rate']:.2f}, time to eps "
+                f"{fmt(s['time_to_eps_mean'])} s, energy {fmt(s['energy_mean'])}; margin against "
+                f"the front {fmt(f['factor'])} (limited by {w['spec'] if w else '-'})",
+                flush=True,
+            )
+        learned[name] = per
+    return learned
+
+
+def _write_figures(
+    out: Path,
+    env_opts: dict[str, Any],
+    groups: dict[str, list[Path]],
+    sc: Any,
+    title: str,
+    grid: list[dict[str, Any]],
+    expert: dict[str, float],
+    tuned: dict[str, Any],
+    learned: dict[str, list[dict[str, Any]]],
+) -> None:
+    """``front.png`` and, for the groups whose runs all have ``eval.csv``, ``learning_curve.png``
+    (with the expert on the validation seeds those runs used)."""
+    front_figure(grid, expert, tuned, learned, title, out / "front.png")
+    curve_groups = {
+        n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
+    }
+    if curve_groups:
+        n_val = len(_read_curve(next(iter(curve_groups.values()))[0])["timesteps"])
+        cfg0 = _run_config(next(iter(curve_groups.values()))[0])
+        v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
+        v_exp = run_episodes(make_policy("expert", env_opts), v_seeds, env_opts).summary()
+        learning_curves(
+            curve_groups,
+            v_exp,
+            f"{sc.scenario.name}: validation during training ({len(v_seeds)} validation "
+            f"episodes per point, {n_val} points)",
+            out / "learning_curve.png",
+        )
+
+
+def _target_lines(
+    learned: dict[str, list[dict[str, Any]]], groups: dict[str, list[Path]]
+) -> list[str]:
+    """The 20 % target table: one line per learned run."""
+    lines = [
+        "",
+        "Target (every grid point with success ≥ the policy's is ≥ 1.2× slower to ε "
+        "or uses ≥ 1.2× its energy): margin = min over those points of "
+        "max(time ratio, energy ratio); ≥ 1.2 meets it.",
+        "",
+        "| learned | seed run | success | time to ε [s] | energy | margin | limiting grid point | meets |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, per in learned.items():
+        for r, s in zip(groups[name], per):
+            f = s["target"]
+            w = f["worst"]
+            lim = "-"
+            if w:
+                lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
+            lines.append(
+                f"| {name} | {r.name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
+                f"{fmt(s['energy_mean'])} | {fmt(f['factor'], '.3f')} | {lim} | "
+                f"{'yes' if f['beats'] else 'no'} |"
+            )
+    return lines
+
+
+def _grid_lines(grid: list[dict[str, Any]]) -> list[str]:
+    """The analytic grid on the test seeds, marking the points on the front."""
+    lines = [
+        "",
+        "Analytic grid on the test seeds (front = not beaten in both time and energy by a "
+        "point of success ≥ its own):",
+        "",
+        "| law | k | position gain | success | time to ε [s] | energy | on front |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    fr = {id(r) for r in pareto(grid, min_success=0.0)}
+    for r in grid:
+        lines.append(
+            f"| {r['law']} | {r['k']:g} | {r['position_gain']:g} | {fmt(r['success_rate'])} | "
+            f"{fmt(r['time_to_eps_mean'])} | {fmt(r['energy_mean'])} | {'yes' if id(r) in fr else ''} |"
+        )
+    return lines
+
+
+def _tuned_line(tuned: dict[str, Any], n_grid: int, n_train: int, n_val: int) -> str:
+    """How the tuned expert was picked and how it did on the validation seeds."""
+    v = tuned["validation"]
+    return (
+        f"Tuned expert: {tuned['spec']} (best of {n_grid} grid points on "
+        f"{n_train} training seeds by success, then time to ε); validation "
+        f"({n_val} seeds): success {fmt(v['success_rate'])}, time to ε "
+        f"{fmt(v['time_to_eps_mean'])} s, energy "
+        f"{fmt(v['energy_mean'])}."
+    )
+
+
+def _table_md(
+    title: str,
+    config_name: str,
+    rows: dict[str, list[dict[str, float]]],
+    learned: dict[str, list[dict[str, Any]]],
+    groups: dict[str, list[Path]],
+    tuned_line: str,
+    grid: list[dict[str, Any]],
+) -> str:
+    """``table.md``: the policy table, the target table, ``tuned_line`` and the analytic grid."""
+    head = "| policy | " + " | ".join([c for _, c in COLUMNS] + ["clipped frac"]) + " |"
+    sep = "|---" * (len(METRICS) + 1) + "|"
+    lines = [f"{title}; commit {code_commit()}; config {config_name or '-'}", "", head, sep]
+    lines += [_row_md(n, v) for n, v in rows.items()]
+    lines += _target_lines(learned, groups)
+    lines += ["", tuned_line]
+    lines += _grid_lines(grid)
+    return "\n".join(lines) + "\n"
 
 
 def report(
@@ -290,117 +492,23 @@ def report(
     train_seeds = split_seeds("train", tune_episodes, offset=900_000)
     val = split_seeds("validation", tune_episodes, offset=900_000)
     sc = make_core({**env_opts, "action": "torque"}, 1)
-    print(f"analytic front on {len(train_seeds)} training seeds (tuning) ...", flush=True)
-    grid_train = analytic_front(env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid)
-    best = max(grid_train, key=rank_key)
-    tuned_pol = expert_from_params(sc, {k: best[k] for k in ("law", "k", "position_gain")})
-    tuned_pol.env_action = "torque"
-    tuned = {
-        **{k: best[k] for k in ("law", "k", "position_gain", "spec")},
-        "train": {k: best[k] for k in METRICS},
-        "validation": run_episodes(tuned_pol, val, env_opts).summary(),
-    }
-    print(f"tuned expert: {best['spec']} ({time.time() - t0:.0f} s)", flush=True)
+    grid_train, best, tuned = _tune_expert(env_opts, sc, train_seeds, val, k_grid, gain_grid, t0)
     print(f"analytic front on {episodes} test seeds ...", flush=True)
     grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid)
     tuned["test"] = next(r for r in grid if r["spec"] == best["spec"])
-    rows: dict[str, list[dict[str, float]]] = {}
-    for spec in baselines or ["expert", "zero", "random"]:
-        pol = make_policy(spec, env_opts)
-        rows[pol.name] = [run_episodes(pol, test, env_opts).summary()]
-    expert = rows.get(
-        "expert", [run_episodes(make_policy("expert", env_opts), test, env_opts).summary()]
-    )[0]
-    rows = {"expert": [expert], f"tuned expert ({best['spec']})": [tuned["test"]], **rows}
-    learned: dict[str, list[dict[str, float]]] = {}
-    targets: dict[str, Any] = {}
-    for name, runs in groups.items():
-        per = []
-        for r in runs:
-            pol = make_policy(str(run_model(r, which)), env_opts)
-            s = run_episodes(pol, test, env_opts).summary()
-            s["target"] = beats_front(s, grid)
-            per.append(s)
-            f = s["target"]
-            w = f["worst"]
-            print(
-                f"{name} {r.name}: success {s['success_rate']:.2f}, time to eps "
-                f"{fmt(s['time_to_eps_mean'])} s, energy {fmt(s['energy_mean'])}; margin against "
-                f"the front {fmt(f['factor'])} (limited by {w['spec'] if w else '-'})",
-                flush=True,
-            )
-        learned[name] = per
-        rows[f"learned: {name}"] = per
-        targets[name] = [p["target"] for p in per]
+    rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
+    learned = _learned_groups(env_opts, groups, test, grid, which)
+    rows.update({f"learned: {name}": per for name, per in learned.items()})
+    targets = {name: [p["target"] for p in per] for name, per in learned.items()}
     title = (
         f"{sc.scenario.name} (randomized), {episodes} test episodes (seeds {test[0]}–{test[-1]}), "
         f"τ_max = {sc.tau_max:g} N·m, "
         f"dt = {sc.dt:g} s, ε = {sc.eps:g}"
     )
     out.mkdir(parents=True, exist_ok=True)
-    front_figure(grid, expert, tuned, learned, title, out / "front.png")
-    curve_groups = {
-        n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
-    }
-    if curve_groups:
-        n_val = len(_read_curve(next(iter(curve_groups.values()))[0])["timesteps"])
-        cfg0 = _run_config(next(iter(curve_groups.values()))[0])
-        v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
-        v_exp = run_episodes(make_policy("expert", env_opts), v_seeds, env_opts).summary()
-        learning_curves(
-            curve_groups,
-            v_exp,
-            f"{sc.scenario.name}: validation during training ({len(v_seeds)} validation "
-            f"episodes per point, {n_val} points)",
-            out / "learning_curve.png",
-        )
-    # ---- tables
-    head = "| policy | " + " | ".join([c for _, c in COLUMNS] + ["clipped frac"]) + " |"
-    sep = "|---" * (len(METRICS) + 1) + "|"
-    lines = [f"{title}; commit {code_commit()}; config {config_name or '-'}", "", head, sep]
-    lines += [_row_md(n, v) for n, v in rows.items()]
-    lines += [
-        "",
-        "Target (every grid point with success ≥ the policy's is ≥ 1.2× slower to ε "
-        "or uses ≥ 1.2× its energy): margin = min over those points of "
-        "max(time ratio, energy ratio); ≥ 1.2 meets it.",
-        "",
-        "| learned | seed run | success | time to ε [s] | energy | margin | limiting grid point | meets |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for name, per in learned.items():
-        for r, s in zip(groups[name], per):
-            f = s["target"]
-            w = f["worst"]
-            lim = "-"
-            if w:
-                lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
-            lines.append(
-                f"| {name} | {r.name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
-                f"{fmt(s['energy_mean'])} | {fmt(f['factor'], '.3f')} | {lim} | "
-                f"{'yes' if f['beats'] else 'no'} |"
-            )
-    lines += [
-        "",
-        f"Tuned expert: {best['spec']} (best of {len(grid_train)} grid points on "
-        f"{len(train_seeds)} training seeds by success, then time to ε); validation "
-        f"({len(val)} seeds): success {fmt(tuned['validation']['success_rate'])}, time to ε "
-        f"{fmt(tuned['validation']['time_to_eps_mean'])} s, energy "
-        f"{fmt(tuned['validation']['energy_mean'])}.",
-        "",
-        "Analytic grid on the test seeds (front = not beaten in both time and energy by a "
-        "point of success ≥ its own):",
-        "",
-        "| law | k | position gain | success | time to ε [s] | energy | on front |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    fr = {id(r) for r in pareto(grid, min_success=0.0)}
-    for r in grid:
-        lines.append(
-            f"| {r['law']} | {r['k']:g} | {r['position_gain']:g} | {fmt(r['success_rate'])} | "
-            f"{fmt(r['time_to_eps_mean'])} | {fmt(r['energy_mean'])} | {'yes' if id(r) in fr else ''} |"
-        )
-    md = "\n".join(lines) + "\n"
+    _write_figures(out, env_opts, groups, sc, title, grid, expert, tuned, learned)
+    tuned_line = _tuned_line(tuned, len(grid_train), len(train_seeds), len(val))
+    md = _table_md(title, config_name, rows, learned, groups, tuned_line, grid)
     (out / "table.md").write_text(md)
     res = {
         "title": title,
