@@ -53,15 +53,8 @@ def env_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m training.rllib_train",
-        description=(
-            "PPO (RLlib new API stack) with one shared policy for all agents on a setagg "
-            "scenario; writes config.json, metrics.jsonl and checkpoint/ into --out."
-        ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+def _add_run_args(p: argparse.ArgumentParser) -> None:
+    """Scenario, iterations, sampling, the Ray cluster, output folder and seed."""
     p.add_argument(
         "--scenario", default="fixed", help="scenario name (setagg_env.list_scenarios())"
     )
@@ -95,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="runs/rllib_ppo", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="seed of RLlib (and so of the env resets)")
+
+
+def _add_ppo_args(p: argparse.ArgumentParser) -> None:
+    """PPO hyperparameters and the network."""
     p.add_argument(
         "--train-batch-size",
         type=int,
@@ -117,6 +114,19 @@ def build_parser() -> argparse.ArgumentParser:
         default="256,256",
         help="hidden layer sizes of the policy and value MLPs, comma-separated",
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m training.rllib_train",
+        description=(
+            "PPO (RLlib new API stack) with one shared policy for all agents on a setagg "
+            "scenario; writes config.json, metrics.jsonl and checkpoint/ into --out."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    _add_run_args(p)
+    _add_ppo_args(p)
     p.add_argument(
         "--max-cycles",
         type=int,
@@ -279,46 +289,53 @@ def _ship_code_runtime_env() -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- main
-def train(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the training; returns the summary written to ``config.json`` (plus ``last``)."""
-    import ray
-    from tqdm import tqdm
-
-    import setagg_env
-
-    if args.iterations < 1:
-        raise ValueError(f"--iterations must be >= 1, got {args.iterations}")
-    if args.num_env_runners < 0:
-        raise ValueError(f"--num-env-runners must be >= 0, got {args.num_env_runners}")
-    options = env_options(args)
-    probe = env_creator(options)  # fails here, with the env's own message, on a bad option
+def _probe_env(options: dict[str, Any]) -> dict[str, int]:
+    """Build the env once (a bad option fails here, with the env's own message); its agent
+    count, episode length and observation and action sizes."""
+    probe = env_creator(options)
     obs_space = probe.par_env.observation_space(probe.par_env.possible_agents[0])
     act_space = probe.par_env.action_space(probe.par_env.possible_agents[0])
     n_agents = len(probe.par_env.possible_agents)
     max_cycles = int(probe.par_env.batch.max_cycles)
     probe.close()
+    return {
+        "n_agents": n_agents,
+        "max_cycles": max_cycles,
+        "obs_dim": int(obs_space.shape[0]),
+        "act_dim": int(act_space.shape[0]),
+    }
 
-    out = Path(args.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
 
-    started = False
-    if not ray.is_initialized():
-        # Ray reports usage stats to its makers by default; off unless asked for (set 1 to allow)
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        init: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
-        if args.address:
-            init["address"] = args.address
-            if not args.no_ship_code:
-                init["runtime_env"] = _ship_code_runtime_env()
-        else:  # a new local Ray, even where RAY_ADDRESS or a `ray start` cluster exists
-            init["address"] = "local"
-            if args.num_cpus is not None:
-                init["num_cpus"] = args.num_cpus
-        ray.init(**init)
-        started = True
+def _init_ray(args: argparse.Namespace) -> bool:
+    """Join ``--address`` or start a new local Ray, unless Ray is up; True if it started one."""
+    import ray
 
-    config = build_config(args, options)
-    run_info: dict[str, Any] = {
+    if ray.is_initialized():
+        return False
+    # Ray reports usage stats to its makers by default; off unless asked for (set 1 to allow)
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    init: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
+    if args.address:
+        init["address"] = args.address
+        if not args.no_ship_code:
+            init["runtime_env"] = _ship_code_runtime_env()
+    else:  # a new local Ray, even where RAY_ADDRESS or a `ray start` cluster exists
+        init["address"] = "local"
+        if args.num_cpus is not None:
+            init["num_cpus"] = args.num_cpus
+    ray.init(**init)
+    return True
+
+
+def _run_info(
+    args: argparse.Namespace, options: dict[str, Any], env: dict[str, int]
+) -> dict[str, Any]:
+    """The run's settings, as written to ``config.json`` (``env``: from :func:`_probe_env`)."""
+    import ray
+
+    import setagg_env
+
+    return {
         "algo": "ppo",
         "framework": "rllib",
         "api_stack": "new",
@@ -327,10 +344,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "rl_module": f"checkpoint/learner_group/learner/rl_module/{POLICY_ID}",
         "scenario": args.scenario,
         "env_options": options,
-        "n_agents": n_agents,
-        "max_cycles": max_cycles,
-        "obs_dim": int(obs_space.shape[0]),
-        "act_dim": int(act_space.shape[0]),
+        **env,
         "args": vars(args),
         "versions": {
             "ray": ray.__version__,
@@ -339,38 +353,64 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         },
         "ray_address": args.address,
     }
+
+
+def _iterate(algo: Any, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The training iterations: one line per iteration to ``metrics.jsonl`` and stdout, a
+    checkpoint every ``--checkpoint-every``; returns the last iteration's summary."""
+    from tqdm import tqdm
+
+    last: dict[str, Any] = {}
+    bar = tqdm(
+        range(1, args.iterations + 1),
+        desc=f"PPO {args.scenario}",
+        unit="it",
+        disable=args.no_progress,
+        file=sys.stderr,
+    )
+    with (out / "metrics.jsonl").open("w") as log:
+        for it in bar:
+            last = summarize(algo.train())
+            last["iteration"] = it
+            log.write(json.dumps(last) + "\n")
+            log.flush()
+            bar.set_postfix(
+                reward=fmt(last["episode_return_mean"], ".4g"),
+                per_agent=fmt(last["agent_return_mean"], ".4g"),
+            )
+            tqdm.write(
+                f"iter {it}/{args.iterations}  episode_return_mean="
+                f"{fmt(last['episode_return_mean'], '.4g')}  per_agent="
+                f"{fmt(last['agent_return_mean'], '.4g')}  episodes={fmt(last['episodes'], '.4g')}  "
+                f"env_steps={fmt(last['env_steps'], '.4g')}",
+                file=sys.stdout,
+            )
+            if args.checkpoint_every and it % args.checkpoint_every == 0:
+                save_checkpoint(algo, out)
+    return last
+
+
+def train(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the training; returns the summary written to ``config.json`` (plus ``last``)."""
+    import ray
+
+    if args.iterations < 1:
+        raise ValueError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.num_env_runners < 0:
+        raise ValueError(f"--num-env-runners must be >= 0, got {args.num_env_runners}")
+    options = env_options(args)
+    env = _probe_env(options)
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    started = _init_ray(args)
+    config = build_config(args, options)
+    run_info = _run_info(args, options, env)
     (out / "config.json").write_text(json.dumps(run_info, indent=2, default=str) + "\n")
 
     algo = config.build_algo() if hasattr(config, "build_algo") else config.build()
-    last: dict[str, Any] = {}
     t0 = time.perf_counter()
     try:
-        bar = tqdm(
-            range(1, args.iterations + 1),
-            desc=f"PPO {args.scenario}",
-            unit="it",
-            disable=args.no_progress,
-            file=sys.stderr,
-        )
-        with (out / "metrics.jsonl").open("w") as log:
-            for it in bar:
-                last = summarize(algo.train())
-                last["iteration"] = it
-                log.write(json.dumps(last) + "\n")
-                log.flush()
-                bar.set_postfix(
-                    reward=fmt(last["episode_return_mean"], ".4g"),
-                    per_agent=fmt(last["agent_return_mean"], ".4g"),
-                )
-                tqdm.write(
-                    f"iter {it}/{args.iterations}  episode_return_mean="
-                    f"{fmt(last['episode_return_mean'], '.4g')}  per_agent="
-                    f"{fmt(last['agent_return_mean'], '.4g')}  episodes={fmt(last['episodes'], '.4g')}  "
-                    f"env_steps={fmt(last['env_steps'], '.4g')}",
-                    file=sys.stdout,
-                )
-                if args.checkpoint_every and it % args.checkpoint_every == 0:
-                    save_checkpoint(algo, out)
+        last = _iterate(algo, args, out)
         ckpt = save_checkpoint(algo, out)
     finally:
         algo.stop()
