@@ -4,7 +4,7 @@ For each collision scenario (randomized starts, seeds 0..episodes-1) and each co
 (env defaults: dt 0.05, 5 substeps, τ_max 20; the collision training config: dt 0.02,
 2 substeps, τ_max 50, q0_range 6), it runs the zero, random, ramming and control3 proposals
 through the env's action pipeline with ``safety_filter=True``, and control3 without it for
-contrast (``BatchCore.step``: the env's own integrator and swept collision detection). Also
+contrast, and (``--learned``) an SB3 model with and without the filter (``BatchCore.step``: the env's own integrator and swept collision detection). Also
 Lemma B on a grid, the filtered step's cost for E = 1, 64, 1024, and (a separate mode) the same
 starts under the continuous control3 of ``sa.simulate``.
 
@@ -12,6 +12,7 @@ starts under the continuous control3 of ``sa.simulate``.
     python benchmarks/safety_eval.py --timing-only --timing-reps 50     # rerun the cost table
     python benchmarks/safety_eval.py --versus-simulate 10  # vs sa.simulate (~3 min)
     python benchmarks/safety_eval.py --episodes 20 --seconds 5 --out /tmp/s   # quick
+    python benchmarks/safety_eval.py --learned docs/results/models/collision-star  # + a learned row
 
 Writes ``results.json`` and ``tables.md`` to ``--out`` (default ``docs/results/safety``).
 """
@@ -30,6 +31,7 @@ import numpy as np
 
 from setagg_env.envs import safety
 from setagg_env.envs.batch import BatchCore
+from setagg_env.formatting import fmt
 
 SCENARIOS = ("collision-star", "collision-complete", "collision-switching")
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -61,16 +63,34 @@ def law(b: BatchCore) -> np.ndarray:
     return np.clip(np.nan_to_num(tau, nan=0.0), -b.tau_max, b.tau_max)
 
 
-def proposer(name: str, rng: np.random.Generator) -> Callable[[BatchCore], np.ndarray]:
+def proposer(name: str, rng: np.random.Generator) -> Callable[[BatchCore, Any], np.ndarray]:
+    """``(core, obs) -> action`` in the core's action space: the torque proposers divided by
+    τ_max; ``learned`` is the SB3 model folder given by ``--learned`` (its own action space)."""
     if name == "zero":
-        return lambda b: np.zeros_like(b.q)
+        return lambda b, obs: np.zeros_like(b.q)
     if name == "random":
-        return lambda b: rng.uniform(-b.tau_max, b.tau_max, b.q.shape)
+        return lambda b, obs: rng.uniform(-1.0, 1.0, b.q.shape)
     if name == "ram":
-        return ram
+        return lambda b, obs: ram(b) / b.tau_max
     if name == "control3":
-        return law
-    raise ValueError(f"unknown proposer {name!r}")
+        return lambda b, obs: law(b) / b.tau_max
+    if name == "learned" and LEARNED["policy"] is not None:
+        pol = LEARNED["policy"]
+        return lambda b, obs: pol.act_batch(obs)
+    raise ValueError(f"unknown proposer {name!r} (learned needs --learned MODEL_FOLDER)")
+
+
+#: The learned policy (``--learned``): an SB3 model folder and the action space it acts in.
+LEARNED: dict[str, Any] = {"policy": None, "action": None, "path": None}
+
+
+def load_learned(path: str) -> None:
+    """Load ``--learned``: the policy and its training config's action space."""
+    from baselines.evaluate import make_policy
+
+    pol = make_policy(path, {"scenario": "collision-star"})
+    pol.reset(0)
+    LEARNED.update(policy=pol, action=pol.env_action, path=path)
 
 
 def rollout(
@@ -86,13 +106,15 @@ def rollout(
     action pipeline (``safety_filter=option`` when ``filtered``; the proposal handed over raw, the
     pipeline clips and flags it); per-episode metrics (collided agent-steps, closest swept pair,
     final max ‖q_i‖_X0, time to ε, energy Σ‖τ‖²dt of the applied torque) and filter counters."""
+    act = {"action": LEARNED["action"]} if policy == "learned" else {}
     b = BatchCore(
         num_envs=len(seeds), scenario=scenario, safety_filter=option if filtered else False,
-        **config,
+        **config, **act,
     )  # fmt: skip
     b.reset(seeds=list(seeds))
     rng = np.random.default_rng(12345)
     prop = proposer(policy, rng)
+    obs = b.observe()
     E, n = b.num_envs, b.n
     collided = np.zeros(E, dtype=np.int64)
     closest = np.full(E, np.inf)
@@ -102,7 +124,7 @@ def rollout(
     max_corr = 0.0
     admissible0 = bool(b.reset_info()["filter_admissible"].all()) if filtered else None
     for k in range(steps):
-        _, _, term, _, info = b.step(prop(b) / b.tau_max)
+        obs, _, term, _, info = b.step(prop(b, obs))
         tau = info["tau"]
         energy += (tau**2).sum((-1, -2)) * b.dt
         if filtered:
@@ -164,12 +186,12 @@ def timing(E: int, reps: int, policy: str = "random") -> dict[str, Any]:
     for b in cores:
         b.reset(seeds=list(range(E)))
         for _ in range(3):
-            b.step(prop(b) / b.tau_max)
+            b.step(prop(b, None))
     times: list[list[float]] = [[], []]
     cpu: list[list[float]] = [[], []]
     for _ in range(reps):
         for k, b in enumerate(cores):
-            a = prop(b) / b.tau_max
+            a = prop(b, None)
             t0, c0 = time.perf_counter(), time.process_time()
             b.step(a)
             times[k].append(time.perf_counter() - t0)
@@ -180,14 +202,6 @@ def timing(E: int, reps: int, policy: str = "random") -> dict[str, Any]:
         "E": E, "policy": policy, "step_s": off, "filtered_step_s": on, "factor": on / off,
         "cpu_step_s": c_off, "cpu_filtered_step_s": c_on, "cpu_factor": c_on / c_off,
     }  # fmt: skip
-
-
-def _fmt(x: Any) -> str:
-    if x is None:
-        return "–"
-    if isinstance(x, float):
-        return f"{x:.3g}"
-    return str(x)
 
 
 def tables(res: dict[str, Any]) -> str:
@@ -211,13 +225,13 @@ def tables(res: dict[str, Any]) -> str:
                 f"| {r['episodes_with_collision']}/{r['episodes']} | {r['collided_agent_steps']} "
                 f"| {r['closest_swept_pair']:.4f} | {r['final_max_dist_x0_median']:.3g} "
                 f"| {tte} ({r['reached_eps']}/{r['episodes']}) | {r['energy_median']:.4g} "
-                f"| {_fmt(r['filter_active_frac'])} | {_fmt(r['infeasible_agent_steps'])} |"
+                f"| {fmt(r['filter_active_frac'])} | {fmt(r['infeasible_agent_steps'])} |"
             )
     out.append("\n### Lemma B on a grid and the constants\n")
     out.append("| config | " + " | ".join(res["lemma"]["defaults"]) + " |")
     out.append("|" + "---|" * (1 + len(res["lemma"]["defaults"])))
     for cname, lm in res["lemma"].items():
-        out.append(f"| {cname} | " + " | ".join(_fmt(v) for v in lm.values()) + " |")
+        out.append(f"| {cname} | " + " | ".join(fmt(v) for v in lm.values()) + " |")
     if res.get("timing"):
         out.append("\n### Cost per env step (BatchCore.step, collision-star, env defaults)\n")
         out.append(
@@ -295,6 +309,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--configs", nargs="*", default=list(CONFIGS))
     ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
     ap.add_argument("--policies", nargs="*", default=["zero", "random", "ram", "control3"])
+    ap.add_argument(
+        "--learned", default=None, metavar="MODEL",
+        help="an SB3 model folder: adds its rows (filter on and off) to every scenario",
+    )  # fmt: skip
     ap.add_argument("--no-timing", action="store_true")
     ap.add_argument("--timing-reps", type=int, default=20)
     ap.add_argument("--out", default="docs/results/safety")
@@ -309,6 +327,9 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.learned:
+        load_learned(a.learned)
+        a.policies = [*a.policies, "learned"]
     if a.timing_only:
         res = json.loads((out / "results.json").read_text())
         res["timing"] = [
@@ -338,6 +359,7 @@ def main(argv: list[str] | None = None) -> None:
         rows = res["episodes"][cname] = []
         for sc in a.scenarios:
             runs = [(p, True) for p in a.policies] + [("control3", False)]
+            runs += [("learned", False)] if a.learned else []
             for pol, filt in runs:
                 t0 = time.perf_counter()
                 r = rollout(sc, c, list(range(a.episodes)), steps, pol, filt)
