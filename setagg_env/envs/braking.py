@@ -88,7 +88,7 @@ class Iv:
 
     def inv(self) -> Iv:
         """``1/x``; the interval must not contain 0 (``ValueError`` otherwise)."""
-        if not (np.all(self.lo > 0) or np.all(self.hi < 0)):
+        if not np.all((self.lo > 0) | (self.hi < 0)):
             raise ValueError("interval division by an interval containing 0")
         return Iv(_dn(1.0 / self.hi), _up(1.0 / self.lo))
 
@@ -538,7 +538,7 @@ TARGETS: dict[str, dict[str, float]] = {
 }
 
 # Lemma B is false at the defaults with brake_fraction = accel_fraction (A_brake = A):
-# (q_y, ‖v‖, direction) where (ii) fails by 0.15 % of ρ (docs/safety.md §3)
+# (q_y, ‖v‖, direction) where (ii) fails by 0.34 % of ρ, 1.5e-3 rad (docs/safety.md §3)
 COUNTEREXAMPLE: dict[str, Any] = {
     "config": {**CONFIGS["defaults"], "brake_fraction": 0.6},
     "point": (0.9, 2.0, 2.55),
