@@ -321,8 +321,8 @@ def enclose(spec: BrakeSpec, y0: Iv, s: Iv, phi: Iv) -> dict[str, np.ndarray]:
 
 def _ratio(spec: BrakeSpec, s: Iv) -> Iv:
     """``A_brake/s`` where ``s`` may touch 0 (upper end ``+inf`` there)."""
-    lo = _dn(spec.A_brake / s.hi)
     with np.errstate(divide="ignore"):
+        lo = _dn(spec.A_brake / s.hi)
         hi = np.where(s.lo > 0, _up(spec.A_brake / np.where(s.lo > 0, s.lo, 1.0)), np.inf)
     return Iv(lo, hi)
 
