@@ -227,7 +227,9 @@ def tables(res: dict[str, Any]) -> str:
                 f"| {tte} ({r['reached_eps']}/{r['episodes']}) | {r['energy_median']:.4g} "
                 f"| {fmt(r['filter_active_frac'])} | {fmt(r['infeasible_agent_steps'])} |"
             )
-    out.append("\n### Lemma B on a grid and the constants\n")
+    out.append(
+        "\n### Lemma B on a grid (the proof on the continuum: docs/safety.md §3) and the constants\n"
+    )
     out.append("| config | " + " | ".join(res["lemma"]["defaults"]) + " |")
     out.append("|" + "---|" * (1 + len(res["lemma"]["defaults"])))
     for cname, lm in res["lemma"].items():
