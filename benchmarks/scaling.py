@@ -147,7 +147,7 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
     return {
         "name": "scaling-control3",
         "scenario": spec["scenario"],
-        "path": "numpy" if core._fast is None else "compiled",
+        "path": "compiled" if core.compiled else "numpy",
         "n_agents": n,
         "num_envs": 1,
         "threads": 1,

@@ -19,7 +19,8 @@ same uniform proposals, without / with the safety filter; E = 1, 64, 1024), plus
 PPO training with the shipped config: agent-steps/s and the env / rest-of-rollout / update
 shares).
 Extra fields: ``cpu_agent_steps_per_s`` (by process CPU time: less sensitive to a loaded
-machine), ``peak_rss_mb``, ``substeps_per_step`` (collision).
+machine), ``peak_rss_mb``, ``substeps_per_step`` (collision), ``backend`` (``"numpy"`` on the
+``--numpy`` rows: the option passed to the core or env, what installs without numba get).
 
 Threads: ``threads = 1`` pins numba, BLAS and torch to one thread; ``threads = all`` gives them
 every core. The core splits envs across numba threads (``prange`` over envs, the kernel is
@@ -112,14 +113,14 @@ def collision8():
     )
 
 
-def bench_core(kind: str, E: int, seconds: float) -> dict[str, Any]:
+def bench_core(kind: str, E: int, seconds: float, backend: str = "auto") -> dict[str, Any]:
     import numpy as np
 
     import setagg_env as sa
 
     sc = sa.make_scenario("fixed") if kind == "fixed" else collision8()
     law = sc.law
-    core = sc.core()
+    core = sc.core(backend=backend)
     base = peak_rss_mb()  # libraries (numpy, scipy, numba, pettingzoo, ...) before the state
     barrier = (law.R, law.r) if law.avoids_collisions else None
     rng = np.random.default_rng(0)
@@ -142,24 +143,26 @@ def bench_core(kind: str, E: int, seconds: float) -> dict[str, Any]:
 
     out = _timed(step, E * sc.n, seconds)
     out["substeps_per_step"] = st["sub"] / max(st["k"], 1)
-    out["compiled"] = core._fast is not None
+    out["compiled"] = core.compiled
     out["rss_before_state_mb"] = base
     return {"n_agents": sc.n, "num_envs": E, **out}
 
 
-def bench_parallel_env(seconds: float) -> dict[str, Any]:
+def bench_parallel_env(seconds: float, backend: str = "auto") -> dict[str, Any]:
     import numpy as np
 
     import setagg_env as sa
 
-    env = sa.parallel_env("fixed")
+    env = sa.parallel_env("fixed", backend=backend)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (1024, env.batch.n, env.batch.m)).astype(np.float32)
     return {"n_agents": env.batch.n, "num_envs": 1, **_timed(_dict_steps(env, acts), 0, seconds)}
 
 
-def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any]:
+def bench_env_step(
+    E: int, safety_filter: bool, seconds: float, backend: str = "auto"
+) -> dict[str, Any]:
     """``BatchCore.step`` on randomized collision-star (16 arms, control3's R and r) with the
     same seeded uniform proposals, with or without the safety filter (the policy costs nothing
     here: the row is the env step's own cost)."""
@@ -168,8 +171,9 @@ def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any
     from setagg_env.envs.batch import BatchCore
 
     b = BatchCore(
-        num_envs=E, scenario="collision-star", randomize=True, safety_filter=safety_filter
-    )
+        num_envs=E, scenario="collision-star", randomize=True, safety_filter=safety_filter,
+        backend=backend,
+    )  # fmt: skip
     b.reset(seeds=list(range(E)))
     acts = np.random.default_rng(0).uniform(-1, 1, (16, E, b.n, b.m))
     st = {"k": 0}
@@ -185,12 +189,12 @@ def bench_env_step(E: int, safety_filter: bool, seconds: float) -> dict[str, Any
             **_timed(step, E * b.n, seconds)}  # fmt: skip
 
 
-def bench_vec_env(E: int, seconds: float) -> dict[str, Any]:
+def bench_vec_env(E: int, seconds: float, backend: str = "auto") -> dict[str, Any]:
     import numpy as np
 
     from setagg_env.envs.vec_env import SetAggVecEnv
 
-    venv = SetAggVecEnv(num_envs=E, scenario="fixed")
+    venv = SetAggVecEnv(num_envs=E, scenario="fixed", backend=backend)
     venv.reset()
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (64, venv.num_envs, venv.batch.m)).astype(np.float32)
@@ -242,18 +246,23 @@ def bench_vmas(E: int, seconds: float) -> dict[str, Any]:
     return {"n_agents": 8, "num_envs": E, **_timed(step, E * 8, seconds)}
 
 
-def bench_train(iterations: int, config: str | None = None) -> dict[str, Any]:
+def bench_train(
+    iterations: int, config: str | None = None, backend: str = "auto"
+) -> dict[str, Any]:
     """End-to-end SB3 PPO training with a shipped config (default
     ``training/configs/default.yaml``: its env, action map, VecNormalize, nets and PPO shape):
     agent-steps/s over ``iterations`` rollout + update cycles, split into env (the vec env's
     ``step_wait`` and resets, plus the action map), the rest of the rollout (policy forward
-    passes, VecNormalize, the buffer) and the update (``train``). Warmed up by one cycle."""
+    passes, VecNormalize, the buffer) and the update (``train``). Warmed up by one cycle;
+    ``backend`` other than ``"auto"`` overrides the config's env option."""
     import torch
 
     from training.config import load_config
     from training.train import build_model, make_vec_env
 
     cfg = load_config(config)
+    if backend != "auto":
+        cfg["env"] = {**cfg["env"], "backend": backend}
     torch.set_num_threads(int(os.environ.get("TORCH_NUM_THREADS", "1")))
     venv = make_vec_env(cfg, 0)
     model = build_model(cfg, venv, seed=0, tb=None)
@@ -306,28 +315,31 @@ def bench_train(iterations: int, config: str | None = None) -> dict[str, Any]:
 
 
 def child(spec: dict[str, Any]) -> dict[str, Any]:
+    """One measurement; ``spec["backend"]`` (default ``"auto"``) goes to the setagg core or env
+    constructor (``"numpy"``: the path installs without numba get)."""
     name, seconds = spec["name"], spec["seconds"]
+    backend = spec.get("backend", "auto")
     if name == "core-fixed":
-        rec = bench_core("fixed", spec["num_envs"], seconds)
+        rec = bench_core("fixed", spec["num_envs"], seconds, backend)
     elif name == "core-collision":
-        rec = bench_core("collision", spec["num_envs"], seconds)
+        rec = bench_core("collision", spec["num_envs"], seconds, backend)
     elif name == "parallel_env":
-        rec = bench_parallel_env(seconds)
+        rec = bench_parallel_env(seconds, backend)
     elif name == "vec_env":
-        rec = bench_vec_env(spec["num_envs"], seconds)
+        rec = bench_vec_env(spec["num_envs"], seconds, backend)
     elif name in ("env_step", "env_step_filter"):
-        rec = bench_env_step(spec["num_envs"], name == "env_step_filter", seconds)
+        rec = bench_env_step(spec["num_envs"], name == "env_step_filter", seconds, backend)
     elif name == "mpe2":
         rec = bench_mpe2(seconds)
     elif name == "vmas":
         rec = bench_vmas(spec["num_envs"], seconds)
     elif name == "train":
-        rec = bench_train(spec.get("iterations", 3), spec.get("config"))
+        rec = bench_train(spec.get("iterations", 3), spec.get("config"), backend)
     else:
         raise ValueError(f"unknown benchmark {name!r}")
     rec = {"name": name, "threads": spec["threads"], **rec, "peak_rss_mb": peak_rss_mb()}
-    if spec.get("numpy_path"):
-        rec["numpy_path"] = True
+    if backend != "auto":
+        rec["backend"] = backend
     return rec
 
 
@@ -340,8 +352,6 @@ def run_child(spec: dict[str, Any], script: Path | None = None, timeout: float =
     threads = spec["threads"]
     for var in THREAD_VARS:
         env[var] = str(threads)
-    if spec.get("numpy_path"):
-        env["SETAGG_NUMBA"] = "0"  # the numpy path of the core (what installs without numba get)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
     env.setdefault("SDL_VIDEODRIVER", "dummy")
     cmd = [sys.executable, str(script or Path(__file__)), "--child", json.dumps(spec)]
@@ -386,10 +396,10 @@ def plan(args) -> list[dict[str, Any]]:
     if args.numpy:
         for name, E in (("core-fixed", 1), ("core-fixed", 1024), ("core-collision", 64)):
             specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})
-            specs[-1]["numpy_path"] = True
+            specs[-1]["backend"] = "numpy"
         for name in ("parallel_env", "vec_env"):
             specs.append({"name": name, "num_envs": 64 if name == "vec_env" else 1})
-            specs[-1].update(threads=1, seconds=s, numpy_path=True)
+            specs[-1].update(threads=1, seconds=s, backend="numpy")
     if args.only:
         specs = [sp for sp in specs if sp["name"] in args.only]
     return specs
@@ -404,7 +414,7 @@ def table(recs: list[dict[str, Any]]) -> str:
     by = {
         (r["name"], r.get("num_envs"), r.get("threads")): r
         for r in recs
-        if "error" not in r and not r.get("numpy_path")
+        if "error" not in r and r.get("backend", "auto") == "auto"
     }
     mpe = by.get(("mpe2", 1, 1))
     rows = [
@@ -424,8 +434,8 @@ def table(recs: list[dict[str, Any]]) -> str:
         note = ""
         if "substeps_per_step" in r:
             note = f"substeps/step {r['substeps_per_step']:.2f}"
-        if r.get("numpy_path"):
-            note += " NUMPY PATH (SETAGG_NUMBA=0)"
+        if r.get("backend") == "numpy":
+            note += " NUMPY PATH (backend='numpy')"
         if r["name"] == "env_step_filter":
             off = by.get(("env_step", r["num_envs"], r["threads"]))
             if off:
@@ -458,9 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=2.0, help="timed seconds per measurement")
     ap.add_argument("--quick", action="store_true", help="E in {1, 1024} only")
     ap.add_argument("--only", nargs="*", help="benchmark names to run")
-    ap.add_argument(
-        "--numpy", action="store_true", help="also the core without numba (SETAGG_NUMBA=0)"
-    )
+    ap.add_argument("--numpy", action="store_true", help="also the numpy path (backend='numpy')")
     ap.add_argument("--json", metavar="PATH", help="write the records as JSON ('-' = stdout)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -54,7 +54,7 @@ def test_min_pair_distance_paths_agree(n, E):
 def test_compiled_core_equals_numpy(name):
     sc = sa.make_scenario(name)
     fast, plain = sc.core(backend="numba"), sc.core(backend="numpy")
-    assert fast._fast is not None
+    assert fast.compiled and not plain.compiled
     law = sc.law
     barrier = (law.R, law.r) if law.avoids_collisions else None
     q = np.broadcast_to(sc.q0, (2, sc.n, sc.m)).copy()
@@ -174,7 +174,9 @@ def test_compiled_offset_equals_sets_offset():
     sc = _mixed_collision_scenario(12)
     x = np.random.default_rng(5).uniform(-6, 6, (7, 12, 2))
     x[0, 0] = sc.sets.sets[0].center  # the ball's centre: factor 0, finite
-    np.testing.assert_array_equal(_fast.offset(sc.core()._fast, x), sc.sets.offset(x))
+    np.testing.assert_array_equal(
+        _fast.offset(_fast.plan(sc.dynamics, sc.sets), x), sc.sets.offset(x)
+    )
 
 
 _CACHE_ORDER_SCRIPT = """

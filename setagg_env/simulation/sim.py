@@ -65,6 +65,12 @@ class Core:
         # the compiled step (numba, optional: setagg_env.kernels.rk4) where it covers model and sets
         self._fast = _fast.plan(model, sets) if shift is None and backend != "numpy" else None
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled kernels (numba, :mod:`setagg_env.kernels.rk4`) step this core:
+        not the ``"numpy"`` backend, numba enabled, and a model and sets they cover."""
+        return self._fast is not None
+
     # -- pieces
     def offset(self, q: np.ndarray) -> np.ndarray:
         """``q_i − P_Xi(q_i)`` for every agent (sets translated by ``shift`` if given)."""
