@@ -332,12 +332,15 @@ class BatchCore:
         rw, ob = self.reward_fn, self.observation
         self._fused = (  # the stock components run fused in one compiled call (_post_step)
             compiled
-            and self.core._fast is not None
+            and self.core.compiled
             and type(rw) is Reward
             and type(ob) is Observation
             and rw.compiled
             and ob.compiled
             and rw.x0_rings is not None
+        )
+        self._spec: tuple[Any, tuple] = (  # (reward weights, fe.post_step's constant groups)
+            (rw.weights, self._post_step_spec()) if self._fused else (None, ())
         )
         E, n, m = self.num_envs, self.n, self.m
         self._no_ccd = np.full((E, n), np.inf)  # min_d without a radius r
@@ -577,28 +580,34 @@ class BatchCore:
         """Observation and reward at the new state (``u``: applied torque over τ_max, ``A``: the
         step's adjacency, ``min_d``: the swept pair distances). With the numba backend, the arm
         and a polygon X₀, the stock components run fused in one compiled call
-        (``_fast_env.post_step``: the same kernels the components call); anything else — other
+        (``fe.post_step``: the same kernels the components call); anything else — other
         models, X₀ or injected components — calls the components."""
         q, qd = self.q, self.qd
         A_new = self.adjacency()
-        fp, rw, ob = self.core._fast, self.reward_fn, self.observation
         if not self._fused:
             off = self.offset(q)
-            obs = ob(q, qd, off, A_new)
+            obs = self.observation(q, qd, off, A_new)
             reward, info = self.reward(u, A, min_d, off=off)
             return obs, reward, info
-        E, n, L = q.shape[0], self.n, ob.layout
-        obs = np.empty((E, n, L.size), dtype=np.float32)
-        off, d0 = np.empty_like(q), np.empty((E, n))
-        buf, n_col, success = rw.buffers((E, n))
-        wv, eps5, r_ = rw.consts()
-        fe.post_step(
-            q, qd, u, A_new, A, ob.params, L.K, L.S, int(L.sensed_velocity), ob.R2, fp.kind,
-            fp.p1, fp.p2, self.shift, *rw.x0_rings, r_, rw.eps, rw.needs_spread, rw.dt, eps5, wv,
-            obs, off, d0, buf, n_col, success,
-        )  # fmt: skip
-        reward, info = rw.info(buf, n_col, success, min_d)
+        rw = self.reward_fn
+        if self._spec[0] is not rw.weights:  # the constructor's, unless the weights were replaced
+            self._spec = (rw.weights, self._post_step_spec())
+        E, n = q.shape[0], self.n
+        obs = np.empty((E, n, self.observation.layout.size), dtype=np.float32)
+        rows, n_col, success = rw.buffers((E, n))
+        fe.post_step((q, qd, u, A_new, A, self.shift), self._spec[1], (obs, rows, n_col, success))
+        reward, info = rw.info(rows, n_col, success, min_d)
         return obs, reward, info
+
+    def _post_step_spec(self) -> tuple:
+        """``fe.post_step``'s constant groups: the observation layout, the sets' compiled plan,
+        X₀'s polygon rings and the reward constants (weights as an array)."""
+        ob, rw, fp = self.observation, self.reward_fn, self.core._fast
+        L = ob.layout
+        w, eps5, r = rw.consts()
+        layout = (ob.params, L.K, L.S, int(L.sensed_velocity), ob.R2)
+        rew = (r, rw.eps, rw.needs_spread, rw.dt, eps5, w)
+        return layout, (fp.kind, fp.p1, fp.p2), rw.x0_rings, rew
 
     def action_context(self, A: np.ndarray | None = None) -> ActionContext:
         """What an action map reads at the current state (:mod:`setagg_env.envs.actions`)."""

@@ -266,18 +266,30 @@ if ENABLED:
         return anybad
 
     @numba.njit(**_opts)
-    def post_step(q, qd, a, A_obs, A_rew, params, K, S, SV, R2, kind, p1, p2, shift, P0, Ed, L2s,
-                  r, eps, spread_too, dt, eps5, w, obs, off, d0, buf, n_col, success):  # fmt: skip
+    def post_step(state, spec, out):
         """What :meth:`BatchCore.step` computes after the substeps, in one call (no Python glue
-        between the kernels): ``off`` (``_fast.offset`` of ``q − shift``), ``d0`` (the X₀ polygon
-        distance), :func:`observe` into ``obs`` and :func:`reward` into ``buf``/``n_col``/
-        ``success``."""
+        between the kernels): the set offsets (``_fast.offset`` of ``q − shift``), the X₀
+        polygon distance ``d0``, :func:`observe` and :func:`reward`.
+
+        ``state = (q, qd, u, A_obs, A_rew, shift)``: positions, velocities, the applied torque
+        over τ_max ``(E, n, m)``, the adjacency observed (the new state's) and rewarded (the
+        step's) ``(E, n, n)``, each env's set shift ``(E, 1, m)``. ``spec`` (built once, see
+        :func:`post_step_spec`): ``(layout, sets, x0, rew)`` = ``(params, K, S, SV, R2)`` of
+        :func:`observe`, ``(kind, p1, p2)`` of the sets' ``FastPlan``, ``(P0, Ed, L2s)`` of
+        :func:`polygon_rings` and ``(r, eps, spread_too, dt, eps5, w)`` of :func:`reward`.
+        ``out = (obs, rows, n_col, success)``: :func:`observe`'s and :func:`reward`'s outputs."""
+        q, qd, u, A_obs, A_rew, shift = state
+        (params, K, S, SV, R2), (kind, p1, p2), (P0, Ed, L2s), rew = spec
+        r, eps, spread_too, dt, eps5, w = rew
+        obs, rows, n_col, success = out
         E, n, m = q.shape
         x = q - shift  # sets and X0 moved by each env's shift (zeros without randomization)
+        off = np.empty((E, n, m))
+        d0 = np.empty((E, n))
         _fast._offset_kernel(x, kind, p1, p2, off)
         polygon_distance(x.reshape((E * n, m)), P0, Ed, L2s, d0.reshape(E * n))
         observe(q, qd, off, A_obs, params, K, S, SV, R2, obs)
-        reward(q, qd, off, a, A_rew, d0, r, eps, spread_too, dt, eps5, w, buf, n_col, success)
+        reward(q, qd, off, u, A_rew, d0, r, eps, spread_too, dt, eps5, w, rows, n_col, success)
 
     @numba.njit(**_opts)
     def _swept_env(q0, q1, out):
