@@ -266,9 +266,9 @@ class SafetyFilter:
         kernel = _filter_parallel if _fast.threaded(E, n) else _filter_serial
         kernel(
             np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(tau),
-            self._theta, self.dt / self.substeps, self.substeps, self.R * self.R, self.r_s,
-            self.A, self.A_brake, self.dt, self.p.v_max, self.reach, self.p.iters, self.tau_max,
-            out, active, infeasible, corr,
+            self._theta, self.dt / self.substeps, self.substeps, self.R, self.R * self.R,
+            self.r_s, self.A, self.A_brake, self.dt, self.p.v_max, self.reach, self.p.iters,
+            self.tau_max, max(1, LANES // n), n >= CELL_LIST_MIN_N, out, active, infeasible, corr,
         )  # fmt: skip
         return FilterResult(out, active, corr, infeasible)
 
@@ -372,43 +372,184 @@ class SafetyFilter:
 
 
 # --------------------------------------------------------------------------- compiled kernel
-# The numpy reference path above as loops, one agent at a time, batched over envs (numba). The
-# agent's own period is simulated with ``_fast._hold_agent_v``, the same RK4 step of a held
-# torque that the env's ``hold_steps`` kernel integrates with, so the certified substep points
-# are the env's points. Nothing of the model is re-implemented: the anchors' inverse dynamics
-# come from the forward model ``dynamics.arm_qdd_cs`` (through ``_fast._arm_v``), affine in τ.
+# The numpy reference path above as compiled loops over *lanes*: the agents of a chunk of envs in
+# structure-of-arrays rows, so that the agents' simulated periods run side by side in SIMD
+# registers (the search runs in lockstep: every round simulates the candidates of the lanes still
+# searching). The agent's own period is simulated with the code of ``_fast._hold_agent_v`` (the
+# same RK4 step of a held torque, same fastmath flags, that the env's ``hold_steps`` integrates
+# with), so the certified substep points are the env's points. Nothing of the model is
+# re-implemented: the anchors' inverse dynamics come from the forward model
+# ``dynamics.arm_qdd_cs`` (through ``_fast._arm_v``), affine in τ.
+
+# From this many agents on, the kernel's pair candidates come from the core's cell list
+# (``kernels.rk4._cells``, cells of side ≥ R) instead of all pairs; measured by
+# ``tests/test_safety.py``'s timing note (the filter's kernel, 16 → 256 agents): all pairs win
+# below it. (control3's pairs: ``control.PAIR_SEARCH_MIN_N`` k-d tree, ``rk4.CELL_LIST_MIN_N``.)
+CELL_LIST_MIN_N = 64
+LANES = 256  # agents per chunk of the kernel (whole envs, at least one)
 
 if _fast.ENABLED:
     import numba
 
     _opts = {"cache": True, "nogil": True, "error_model": "numpy"}
-    _hold = _fast._hold_agent_v
+    # ``_fast._hold_agent_v`` compiled again, inlined (numba IR) into the lane loop so that LLVM
+    # vectorises it: the same code and fastmath flags, so bitwise the same substep points
+    _hold = numba.njit(inline="always", **_fast._vopts)(
+        _fast._with_globals(_fast._hold_agent.py_func, "_vi", _arm=_fast._arm_v)
+    )
+
+    # rows of the lane table (per agent of the chunk): 0..6 are gathered into the same work rows
+    _X0, _Y0, _VX0, _VY0, _T1, _T2, _T3 = 0, 1, 2, 3, 4, 5, 6
+    _PX, _PY, _RHO, _F0, _BX, _BY, _KX, _KY = 7, 8, 9, 10, 11, 12, 13, 14
+    _LO, _HI, _FLO, _FHI, _SIDE, _LAM, _FOUND = 15, 16, 17, 18, 19, 20, 21
+    _NL = 22
+    # rows of the work table (per candidate being certified): inputs 0..6, the torque, the end
+    # state, the slack, then the substep points (x, y) of substep k at rows _P + 2k, _P + 2k + 1
+    _TX, _TY, _X, _Y, _VX, _VY, _S, _P = 7, 8, 9, 10, 11, 12, 13, 14
+
+    @numba.njit(**_fast._vopts)
+    def _simulate(W, m, h, K):
+        """Hold ``W[_TX], W[_TY]`` for ``K`` RK4 substeps of ``h`` from ``W[_X0.._VY0]`` (θ
+        ``W[_T1.._T3]``) for the work items ``0..m``: the substep points into the rows ``_P..``,
+        the end state into ``W[_X.._VY]`` (the env's RK4 of a held torque, vectorised)."""
+        x0, y0, vx0, vy0 = W[_X0], W[_Y0], W[_VX0], W[_VY0]
+        t1, t2, t3, tx, ty = W[_T1], W[_T2], W[_T3], W[_TX], W[_TY]
+        x, y, vx, vy = W[_X], W[_Y], W[_VX], W[_VY]
+        for t in range(m):
+            x[t] = x0[t]
+            y[t] = y0[t]
+            vx[t] = vx0[t]
+            vy[t] = vy0[t]
+        for k in range(K):
+            for t in range(m):
+                a, b, c, d = _hold(x[t], y[t], vx[t], vy[t], tx[t], ty[t], (t1[t], t2[t], t3[t]), h)
+                x[t] = a
+                y[t] = b
+                vx[t] = c
+                vy[t] = d
+            px = W[_P + 2 * k]
+            py = W[_P + 2 * k + 1]
+            for t in range(m):  # its own loop: these stores in the loop above stop LLVM vectorising
+                px[t] = x[t]
+                py[t] = y[t]
 
     @numba.njit(**_opts)
-    def _slack(x0, y0, vx0, vy0, tx, ty, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt):
-        """The certificate's slack of the torque ``(tx, ty)`` held for ``K`` substeps (rad):
-        the smallest of every substep point's margin to the half-spaces ``n·p ≥ b`` and to
-        ``reach``, the end speed's margin ``(vmax − ‖v_K‖)·dt`` and the end braking ball's margin
-        ``n·p_K − ρ(v_K) − b``; certified iff ``≥ 0`` (docs/safety.md (C1)–(C4)); NaN → −inf."""
-        x, y, vx, vy = x0, y0, vx0, vy0
-        s = np.inf
-        for _ in range(K):
-            x, y, vx, vy = _hold(x, y, vx, vy, tx, ty, th, h)
-            dx = x - x0
-            dy = y - y0
-            s = min(s, reach - np.sqrt(dx * dx + dy * dy))
-            for c in range(cnt):
-                s = min(s, nx[c] * x + ny[c] * y - b[c])
-        sp = np.sqrt(vx * vx + vy * vy)
-        s = min(s, (vmax - sp) * dt)
-        rho = sp * sp / (2.0 * A) + sp * dt
-        for c in range(cnt):
-            s = min(s, nx[c] * x + ny[c] * y - rho - b[c])
-        if not (
-            s == s and np.isfinite(x) and np.isfinite(y) and np.isfinite(vx) and np.isfinite(vy)
-        ):
-            return -np.inf
-        return s
+    def _slack(W, idx, m, K, ptr, NX, NY, B, reach, vmax, A, dt):
+        """``W[_S, t]``: the certificate's slack (rad) of the simulated work item ``t`` (lane
+        ``idx[t]``, its half-spaces ``n·p ≥ b`` at ``ptr[l]..ptr[l+1]``): the smallest of every
+        substep point's margin to the half-spaces and to ``reach``, the end speed's margin
+        ``(vmax − ‖v_K‖)·dt`` and the end braking ball's margin ``n·p_K − ρ(v_K) − b``;
+        certified iff ``≥ 0`` (docs/safety.md (C1)–(C4)); non-finite → −inf. A min over terms
+        that never starts from NaN (numba's ``min`` keeps its first argument against NaN): the
+        order of the terms and of the half-spaces does not change it."""
+        s = W[_S]
+        x0, y0 = W[_X0], W[_Y0]
+        for t in range(m):
+            s[t] = np.inf
+        for k in range(K):
+            px = W[_P + 2 * k]
+            py = W[_P + 2 * k + 1]
+            for t in range(m):
+                dx = px[t] - x0[t]
+                dy = py[t] - y0[t]
+                s[t] = min(s[t], reach - np.sqrt(dx * dx + dy * dy))
+        for t in range(m):
+            x, y, vx, vy = W[_X, t], W[_Y, t], W[_VX, t], W[_VY, t]
+            sp = np.sqrt(vx * vx + vy * vy)
+            st = min(s[t], (vmax - sp) * dt)
+            rho = sp * sp / (2.0 * A) + sp * dt
+            lane = idx[t]
+            for c in range(ptr[lane], ptr[lane + 1]):
+                nx = NX[c]
+                ny = NY[c]
+                b = B[c]
+                for k in range(K):
+                    st = min(st, nx * W[_P + 2 * k, t] + ny * W[_P + 2 * k + 1, t] - b)
+                st = min(st, nx * x + ny * y - rho - b)
+            if not (
+                st == st and np.isfinite(x) and np.isfinite(y) and np.isfinite(vx)
+                and np.isfinite(vy)
+            ):  # fmt: skip
+                st = -np.inf
+            s[t] = st
+
+    @numba.njit(**_opts)
+    def _certify(Ln, W, idx, m, h, K, ptr, NX, NY, B, reach, vmax, A, dt):
+        """The slack ``W[_S, :m]`` of the torques ``W[_TX/_TY, :m]`` of the lanes ``idx[:m]``."""
+        for r in range(_TX):  # the lanes' state and θ, gathered
+            src = Ln[r]
+            dst = W[r]
+            for t in range(m):
+                dst[t] = src[idx[t]]
+        _simulate(W, m, h, K)
+        _slack(W, idx, m, K, ptr, NX, NY, B, reach, vmax, A, dt)
+
+    @numba.njit(**_opts)
+    def _pair(Q, i, j, rho_i, rho_j, R2, rs):
+        """Agent i's half-space ``n·p ≥ b`` against agent j (the pair split of docs/safety.md
+        §2): ``(sensed, n_x, n_y, b)``, sensed iff ``‖q_i − q_j‖ < R``."""
+        dx = Q[i, 0] - Q[j, 0]
+        dy = Q[i, 1] - Q[j, 1]
+        d2 = dx * dx + dy * dy
+        if not (d2 < R2):
+            return False, 0.0, 0.0, 0.0
+        d = np.sqrt(d2)
+        ux = dx / d
+        uy = dy / d
+        g = d - rs - rho_i - rho_j
+        return True, ux, uy, ux * Q[j, 0] + uy * Q[j, 1] + d - rho_i - 0.5 * g
+
+    @numba.njit(**_opts)
+    def _half_spaces(q, e0, G, Ln, R, R2, rs, cells, ptr):
+        """Every lane's half-spaces (CSR: ``ptr``, and the returned normals and bounds) against
+        the agents it senses (``‖q_i − q_j‖ < R``), candidates from all pairs or, with ``cells``
+        (and a finite env), from the core's cell list: the 3×3 cells around the agent's own (of
+        side ≥ R·(1 + 10⁻⁹): every pair within R lies in adjacent cells, with a margin far
+        above the round-off of the cell coordinates)."""
+        n = q.shape[1]
+        NX = np.empty(4 * G * n + 16)
+        NY = np.empty_like(NX)
+        B = np.empty_like(NX)
+        cand = np.empty(n, dtype=np.int64)
+        cnt = 0
+        for g in range(G):
+            Q = q[e0 + g]
+            rho = Ln[_RHO, g * n : (g + 1) * n]
+            use_cells = cells and np.all(np.isfinite(Q))
+            if use_cells:
+                head, nxt, cx, cy, ncx, ncy = _fast._cells(Q, R * (1.0 + 1e-9))
+            for i in range(n):
+                ptr[g * n + i] = cnt
+                nc = 0  # the candidates j ≠ i
+                if use_cells:
+                    for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, ncx)):
+                        for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
+                            j = head[a * ncy + b]
+                            while j >= 0:
+                                if j != i:
+                                    cand[nc] = j
+                                    nc += 1
+                                j = nxt[j]
+                else:
+                    for j in range(n):
+                        if j != i:
+                            cand[nc] = j
+                            nc += 1
+                if cnt + nc > NX.shape[0]:  # room for every candidate
+                    grow = max(NX.shape[0], nc)
+                    NX = np.concatenate((NX, np.empty(grow)))
+                    NY = np.concatenate((NY, np.empty(grow)))
+                    B = np.concatenate((B, np.empty(grow)))
+                for c in range(nc):
+                    j = cand[c]
+                    ok, ux, uy, bb = _pair(Q, i, j, rho[i], rho[j], R2, rs)
+                    if ok:
+                        NX[cnt] = ux
+                        NY[cnt] = uy
+                        B[cnt] = bb
+                        cnt += 1
+        ptr[G * n] = cnt
+        return NX, NY, B
 
     @numba.njit(**_opts)
     def _anchor_torques(qy, vx, vy, px, py, th, A_brake, dt, cap, tau_max):
@@ -451,107 +592,153 @@ if _fast.ENABLED:
             bx, by = 0.0, 0.0
         return sx, sy, bx, by
 
-    @numba.njit(**_opts)
-    def _search(xi, yi, vx, vy, px, py, bx, by, flo, fhi, th, h, K, nx, ny, b, cnt, reach, vmax, A,
-                dt, iters):  # fmt: skip
-        """The smallest certified ``λ`` found on ``τ(λ) = τ_p + λ(τ_a − τ_p)``: ``iters`` steps of
-        false position (Illinois) on the slack, bracket ``[lo, hi]`` with ``slack(lo) < 0 ≤
-        slack(hi)``, stopped early once ``hi − lo ≤ 10⁻³`` or ``slack(hi) ≤ 10⁻⁵``; returns ``hi``
-        (always certified)."""
-        lo = 0.0
-        hi = 1.0
-        side = 0
-        flo = max(flo, -1e3)
-        for _ in range(iters):
-            if hi - lo <= 1e-3 or fhi <= 1e-5:  # bracket small, or hi within 1e-5 of the boundary
-                break
-            lam = hi - fhi * (hi - lo) / (fhi - flo)
-            w = 0.02 * (hi - lo)  # keep strictly inside the bracket
-            lam = min(max(lam, lo + w), hi - w)
-            cx = px + lam * (bx - px)
-            cy = py + lam * (by - py)
-            f = _slack(xi, yi, vx, vy, cx, cy, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt)
-            if f >= 0.0:
-                hi, fhi = lam, f
-                if side == 1:
-                    flo *= 0.5
-                side = 1
-            else:
-                lo, flo = lam, max(f, -1e3)
-                if side == -1:
-                    fhi *= 0.5
-                side = -1
-        return hi
-
-    def _filter_py(q, qd, tau, theta, h, K, R2, rs, A, A_brake, dt, vmax, reach, iters, tau_max,
-                   out, active, infeas, corr):  # fmt: skip
+    def _filter_py(q, qd, tau, theta, h, K, R, R2, rs, A, A_brake, dt, vmax, reach, iters,
+                   tau_max, G, cells, out, active, infeas, corr):  # fmt: skip
         E, n, _ = q.shape
         cap = 0.9 * vmax
-        for e in numba.prange(E):
-            nx = np.empty(n)
-            ny = np.empty(n)
-            b = np.empty(n)
-            rho = np.empty(n)
-            ax = np.empty(2)
-            ay = np.empty(2)
-            for i in range(n):
-                sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
-                rho[i] = sp * sp / (2.0 * A) + sp * dt
-            for i in range(n):
-                xi, yi = q[e, i, 0], q[e, i, 1]
-                cnt = 0
-                for j in range(n):
-                    if j == i:
-                        continue
-                    dx = xi - q[e, j, 0]
-                    dy = yi - q[e, j, 1]
-                    d2 = dx * dx + dy * dy
-                    if not (d2 < R2):
-                        continue
-                    d = np.sqrt(d2)
-                    ux = dx / d
-                    uy = dy / d
-                    g = d - rs - rho[i] - rho[j]
-                    nx[cnt] = ux
-                    ny[cnt] = uy
-                    b[cnt] = ux * q[e, j, 0] + uy * q[e, j, 1] + d - rho[i] - 0.5 * g
-                    cnt += 1
-                th = theta[i]
-                vx, vy = qd[e, i, 0], qd[e, i, 1]
-                px, py = tau[e, i, 0], tau[e, i, 1]
+        for ch in numba.prange((E + G - 1) // G):  # chunks of G envs (threads take whole chunks)
+            e0 = ch * G
+            Ge = min(G, E - e0)
+            L = Ge * n
+            Ln = np.empty((_NL, L))
+            W = np.empty((_P + 2 * K, L))
+            idx = np.empty(L, dtype=np.int64)
+            act = np.empty(L, dtype=np.int64)
+            srch = np.empty(L, dtype=np.int64)
+            ptr = np.empty(L + 1, dtype=np.int64)
+            for g in range(Ge):
+                e = e0 + g
+                for i in range(n):
+                    l = g * n + i
+                    Ln[_X0, l] = q[e, i, 0]
+                    Ln[_Y0, l] = q[e, i, 1]
+                    Ln[_VX0, l] = qd[e, i, 0]
+                    Ln[_VY0, l] = qd[e, i, 1]
+                    Ln[_T1, l] = theta[i, 0]
+                    Ln[_T2, l] = theta[i, 1]
+                    Ln[_T3, l] = theta[i, 2]
+                    Ln[_PX, l] = tau[e, i, 0]
+                    Ln[_PY, l] = tau[e, i, 1]
+                    sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
+                    Ln[_RHO, l] = sp * sp / (2.0 * A) + sp * dt
+            NX, NY, B = _half_spaces(q, e0, Ge, Ln, R, R2, rs, cells, ptr)
+            cert = (h, K, ptr, NX, NY, B, reach, vmax, A, dt)
+            # 1. every proposal; the certified ones are applied unchanged
+            for t in range(L):
+                idx[t] = t
+                W[_TX, t] = Ln[_PX, t]
+                W[_TY, t] = Ln[_PY, t]
+            _certify(Ln, W, idx, L, *cert)
+            na = 0
+            for l in range(L):
+                e = e0 + l // n
+                i = l % n
                 corr[e, i] = 0.0
                 infeas[e, i] = False
-                f0 = _slack(xi, yi, vx, vy, px, py, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt)
+                f0 = W[_S, l]
                 if f0 >= 0.0:
-                    out[e, i, 0] = px
-                    out[e, i, 1] = py
+                    out[e, i, 0] = Ln[_PX, l]
+                    out[e, i, 1] = Ln[_PY, l]
                     active[e, i] = False
                     continue
                 active[e, i] = True
-                ax[0], ay[0], ax[1], ay[1] = _anchor_torques(
-                    yi, vx, vy, px, py, th, A_brake, dt, cap, tau_max
-                )
-                ox = ax[1]  # the backup, if nothing certifies
-                oy = ay[1]
-                found = False
-                for k in range(
-                    2
-                ):  # the first certified anchor; then the segment proposal -> anchor
-                    bx, by = ax[k], ay[k]
-                    f1 = _slack(
-                        xi, yi, vx, vy, bx, by, th, h, K, nx, ny, b, cnt, reach, vmax, A, dt
-                    )
-                    if not (f1 >= 0.0):
-                        continue
-                    hi = _search(xi, yi, vx, vy, px, py, bx, by, f0, f1, th, h, K, nx, ny, b, cnt,
-                                 reach, vmax, A, dt, iters)  # fmt: skip
-                    ox = px + hi * (bx - px)
-                    oy = py + hi * (by - py)
-                    found = True
+                Ln[_F0, l] = f0
+                Ln[_FOUND, l] = 0.0
+                Ln[_BX, l], Ln[_BY, l], Ln[_KX, l], Ln[_KY, l] = _anchor_torques(
+                    Ln[_Y0, l], Ln[_VX0, l], Ln[_VY0, l], Ln[_PX, l], Ln[_PY, l], theta[i],
+                    A_brake, dt, cap, tau_max,
+                )  # fmt: skip
+                act[na] = l
+                idx[na] = l
+                na += 1
+            # 2. the first certified anchor: the speed-capped proposal, then the backup
+            m = na
+            ns = 0
+            for k in range(2):
+                if m == 0:
                     break
+                for t in range(m):
+                    l = idx[t]
+                    W[_TX, t] = Ln[_BX, l] if k == 0 else Ln[_KX, l]
+                    W[_TY, t] = Ln[_BY, l] if k == 0 else Ln[_KY, l]
+                _certify(Ln, W, idx, m, *cert)
+                left = 0
+                for t in range(m):
+                    l = idx[t]
+                    f1 = W[_S, t]
+                    if f1 >= 0.0:
+                        if k == 1:
+                            Ln[_BX, l] = Ln[_KX, l]
+                            Ln[_BY, l] = Ln[_KY, l]
+                        Ln[_FOUND, l] = 1.0
+                        Ln[_LO, l] = 0.0
+                        Ln[_HI, l] = 1.0
+                        Ln[_SIDE, l] = 0.0
+                        Ln[_FLO, l] = max(Ln[_F0, l], -1e3)
+                        Ln[_FHI, l] = f1
+                        srch[ns] = l
+                        ns += 1
+                    else:
+                        idx[left] = l  # compacted in place (left ≤ t)
+                        left += 1
+                m = left
+            # 3. the segment proposal → anchor: ``iters`` rounds of false position (Illinois) on
+            # the slack, bracket [lo, hi] with slack(lo) < 0 ≤ slack(hi), a lane stopping once
+            # hi − lo ≤ 10⁻³ or slack(hi) ≤ 10⁻⁵; hi is always certified
+            for _ in range(iters):
+                m = 0
+                for u in range(ns):
+                    l = srch[u]
+                    lo = Ln[_LO, l]
+                    hi = Ln[_HI, l]
+                    fhi = Ln[_FHI, l]
+                    if hi - lo <= 1e-3 or fhi <= 1e-5:
+                        continue
+                    lam = hi - fhi * (hi - lo) / (fhi - Ln[_FLO, l])
+                    w = 0.02 * (hi - lo)  # keep strictly inside the bracket
+                    lam = min(max(lam, lo + w), hi - w)
+                    Ln[_LAM, l] = lam
+                    px = Ln[_PX, l]
+                    py = Ln[_PY, l]
+                    W[_TX, m] = px + lam * (Ln[_BX, l] - px)
+                    W[_TY, m] = py + lam * (Ln[_BY, l] - py)
+                    idx[m] = l
+                    m += 1
+                if m == 0:
+                    break
+                _certify(Ln, W, idx, m, *cert)
+                for t in range(m):
+                    l = idx[t]
+                    f = W[_S, t]
+                    if f >= 0.0:
+                        Ln[_HI, l] = Ln[_LAM, l]
+                        Ln[_FHI, l] = f
+                        if Ln[_SIDE, l] == 1.0:
+                            Ln[_FLO, l] *= 0.5
+                        Ln[_SIDE, l] = 1.0
+                    else:
+                        Ln[_LO, l] = Ln[_LAM, l]
+                        Ln[_FLO, l] = max(f, -1e3)
+                        if Ln[_SIDE, l] == -1.0:
+                            Ln[_FHI, l] *= 0.5
+                        Ln[_SIDE, l] = -1.0
+            # 4. the certified end, else the backup (flagged)
+            for u in range(na):
+                l = act[u]
+                e = e0 + l // n
+                i = l % n
+                px = Ln[_PX, l]
+                py = Ln[_PY, l]
+                ox = Ln[_KX, l]  # the backup, if nothing certifies
+                oy = Ln[_KY, l]
+                found = Ln[_FOUND, l] > 0.0
+                if found:
+                    hi = Ln[_HI, l]
+                    ox = px + hi * (Ln[_BX, l] - px)
+                    oy = py + hi * (Ln[_BY, l] - py)
                 infeas[e, i] = not found
                 if not (np.isfinite(ox) and np.isfinite(oy)):  # a non-finite proposal
-                    ox, oy = ax[1], ay[1]
+                    ox, oy = Ln[_KX, l], Ln[_KY, l]
                 ox = min(max(ox, -tau_max), tau_max)
                 oy = min(max(oy, -tau_max), tau_max)
                 out[e, i, 0] = ox
