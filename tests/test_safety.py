@@ -329,3 +329,57 @@ def test_env_option_errors() -> None:
         BatchCore(scenario="collision-star", safety_filter={"bogus": 1})
     with pytest.raises(ValueError, match="sensing_radius and safety_radius"):
         BatchCore(scenario="fixed", safety_filter=True)
+
+
+def _lattice_states(n: int, E: int, R: float, seed: int) -> tuple[np.ndarray, ...]:
+    """``(q, qd, tau)`` of ``E`` envs of ``n`` arms: env 0 on a square lattice of spacing exactly
+    R (lattice neighbours exactly R apart: not sensed) with agent 1 moved to just inside R of
+    agent 0; the others jittered by up to 0.4R (pairs within R across cell borders), the last
+    one with a NaN agent when ``E > 2`` (its env takes all pairs). A quarter of the agents is fast (3–6 rad/s, outside S): their
+    long braking reach makes even pairs near R bind."""
+    rng = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n)))
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="ij"), -1)
+    grid = grid.reshape(-1, 2)[:n].astype(np.float64)
+    q = R * grid + rng.uniform(-0.4 * R, 0.4 * R, (E, n, 2))
+    q[0] = R * grid
+    q[0, 1, 1] = np.nextafter(R, 0.0)  # agent 1 at (0, R⁻): sensed by agent 0, 2R⁻ from agent 2
+    if E > 2:
+        q[-1, 3] = np.nan
+    qd = rng.uniform(-1.5, 1.5, q.shape)
+    ang = rng.uniform(0.0, 2 * np.pi, (E, n))
+    fast = rng.uniform(3.0, 6.0, (E, n, 1)) * np.stack([np.cos(ang), np.sin(ang)], -1)
+    qd = np.where(rng.random((E, n, 1)) < 0.25, fast, qd)
+    tau = rng.uniform(-20.0, 20.0, q.shape)
+    return q, qd, tau
+
+
+def _fields(res: safety.FilterResult) -> tuple[np.ndarray, ...]:
+    return res.tau, res.active, res.correction, res.infeasible
+
+
+@pytest.mark.parametrize("n,E", [(64, 6), (200, 12)])  # one thread; E·n ≥ 2048: the threaded kernel
+def test_cell_list_candidates_equal_all_pairs(n: int, E: int, monkeypatch) -> None:
+    """Pair candidates from the core's cell list (the kernel) and the k-d tree (the numpy path)
+    give bitwise the filtered torques of all pairs: the same ``d < R`` test on the same pairs,
+    and the certificate is a min over them."""
+    kw = {"model": dy.TwoLinkArm(), "tau_max": 20.0, "dt": 0.05, "substeps": 5, "R": 2.0, "r": 0.2}
+    f_nb = safety.make_safety_filter(True, **kw)
+    f_np = safety.make_safety_filter({"backend": "numpy"}, **kw)
+    q, qd, tau = _lattice_states(n, E, 2.0, seed=n)
+    d = np.linalg.norm(q[:, :, None] - q[:, None], axis=-1)
+    off = ~np.eye(n, dtype=bool)
+    assert (d[0][off] == 2.0).sum() > 100 and (d[0][off] < 2.0).sum() == 2  # exactly R, R⁻
+    assert ((d[1:] < 2.0) & off).sum(-1).max() >= 3  # sensed pairs, across cell borders
+    out = {}
+    for name, threshold in (("all pairs", 10**9), ("search", 1)):
+        monkeypatch.setattr(safety, "PAIR_SEARCH_MIN_N", threshold)
+        out[name] = [_fields(f(q, qd, tau)) for f in ((f_nb, f_np) if f_nb.numba else (f_np,))]
+    for got, want in zip(out["search"], out["all pairs"]):
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b)
+    tau_f, active, _, infeasible = out["search"][0]
+    assert active.any() and np.isfinite(tau_f).all()
+    if f_nb.numba:  # the kernel (cell list) and the numpy path (k-d tree) agree
+        np.testing.assert_allclose(out["search"][0][0], out["search"][1][0], atol=1e-9)
+        assert (active == out["search"][1][1]).all() and (infeasible == out["search"][1][3]).all()

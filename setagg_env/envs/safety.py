@@ -24,6 +24,7 @@ import numpy as np
 
 from ..kernels import rk4 as _fast
 from ..model import dynamics as dy
+from ..model.control import PAIR_SEARCH_MIN_N
 from ..simulation import sim
 
 
@@ -199,19 +200,55 @@ class SafetyFilter:
         return np.where(np.isfinite(tb), tb, 0.0)
 
     def _constraints(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Per ordered pair ``(i, j)`` sensed by i: unit normal ``n_ij`` ``(E, n, n, m)``, bound
-        ``b_ij`` (i keeps ``n_ij·p ≥ b_ij``) and the mask ``(E, n, n)``."""
-        dq = q[..., :, None, :] - q[..., None, :, :]
-        d = np.linalg.norm(dq, axis=-1)
+        """Per pair ``(i, j)`` sensed by i: unit normal ``n_ij`` ``(E, n, k, m)``, bound ``b_ij``
+        (i keeps ``n_ij·p ≥ b_ij``) and the mask ``(E, n, k)``. The j axis: every agent
+        (``k = n``) below :data:`PAIR_SEARCH_MIN_N` agents; from there on the agents within R
+        found by a k-d tree (:meth:`_neighbours`, ``k`` the most any agent senses, padded slots
+        masked): the same numbers per pair, and the certificate is a min over the pairs."""
         n = q.shape[-2]
-        mask = (d < self.R) & ~np.eye(n, dtype=bool)
         rho = self.rho(np.linalg.norm(qd, axis=-1))
+        if n >= PAIR_SEARCH_MIN_N and q.ndim == 3:
+            nb = self._neighbours(q)
+            valid = nb >= 0
+            nb = np.where(valid, nb, 0)
+            env = np.arange(q.shape[0])[:, None, None]
+            qj, rho_j = q[env, nb], rho[env, nb]  # (E, n, k, m), (E, n, k)
+        else:
+            valid = ~np.eye(n, dtype=bool)
+            qj, rho_j = q[..., None, :, :], rho[..., None, :]
+        dq = q[..., :, None, :] - qj
+        d = np.linalg.norm(dq, axis=-1)
+        mask = (d < self.R) & valid
         with np.errstate(invalid="ignore", divide="ignore"):
             nv = dq / np.where(mask, d, 1.0)[..., None]
-        g = d - self.r_s - rho[..., :, None] - rho[..., None, :]
+        g = d - self.r_s - rho[..., :, None] - rho_j
         c = d - rho[..., :, None] - 0.5 * g  # i's boundary, measured from q_j along n_ij
-        b = np.einsum("...ijm,...jm->...ij", nv, q) + c
+        b = np.einsum("...ijm,...ijm->...ij", nv, np.broadcast_to(qj, nv.shape)) + c
         return nv, b, mask
+
+    def _neighbours(self, q: np.ndarray) -> np.ndarray:
+        """``(E, n, k)``: the agents within ``R(1 + 10⁻⁹)`` of each agent (a superset of those
+        within R; ``-1`` pads), by one ``scipy.spatial.cKDTree`` for the batch, envs kept apart
+        by an extra coordinate ``3R·env`` (as ``control.avoidance_pairs``). Agents with a
+        non-finite coordinate are left out: all pairs never senses them either (``d`` is NaN or
+        inf) and they sense nobody."""
+        from scipy.spatial import cKDTree
+
+        E, n, m = q.shape
+        pts = q.reshape(-1, m)
+        if E > 1:
+            env = np.repeat(np.arange(E, dtype=np.float64) * (3.0 * self.R), n)
+            pts = np.concatenate([pts, env[:, None]], axis=1)
+        keep = np.flatnonzero(np.isfinite(pts).all(-1))
+        ij = keep[cKDTree(pts[keep]).query_pairs(self.R * (1.0 + 1e-9), output_type="ndarray")]
+        i = np.concatenate([ij[:, 0], ij[:, 1]])  # both orders: i senses j, j senses i
+        j = np.concatenate([ij[:, 1], ij[:, 0]])
+        order = np.argsort(i, kind="stable")
+        i, j = i[order], j[order]
+        cnt = np.bincount(i, minlength=E * n)
+        nb = np.full((E * n, max(int(cnt.max(initial=0)), 1)), -1, dtype=np.int64)
+        nb[i, np.arange(i.size) - (np.cumsum(cnt) - cnt)[i]] = j % n
+        return nb.reshape(E, n, -1)
 
     def admissible(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(E, n)``: agent i's speed ``≤ v_max`` and every sensed pair has
@@ -231,9 +268,9 @@ class SafetyFilter:
             raise ValueError(
                 f"q, qd, tau must have one shape (E, n, m), got {q.shape}, {qd.shape}, {tau.shape}"
             )
-        tau = np.clip(tau, -self.tau_max, self.tau_max)  # the contract's box (a no-op there)
         if self.numba and q.shape[-1] == 2:
-            return self._numba(q, qd, tau)
+            return self._numba(q, qd, tau)  # clips the proposal itself, as below
+        tau = np.clip(tau, -self.tau_max, self.tau_max)  # the contract's box (a no-op there)
         out, active, infeasible = self._numpy(q, qd, tau, self.anchors(q, qd, tau))
         out = np.clip(out, -self.tau_max, self.tau_max)  # round-off of the segment, never NaN
         out[~np.isfinite(out)] = 0.0
@@ -268,7 +305,7 @@ class SafetyFilter:
             np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(tau),
             self._theta, self.dt / self.substeps, self.substeps, self.R, self.R * self.R,
             self.r_s, self.A, self.A_brake, self.dt, self.p.v_max, self.reach, self.p.iters,
-            self.tau_max, max(1, LANES // n), n >= CELL_LIST_MIN_N, out, active, infeasible, corr,
+            self.tau_max, max(1, LANES // n), n >= PAIR_SEARCH_MIN_N, out, active, infeasible, corr,
         )  # fmt: skip
         return FilterResult(out, active, corr, infeasible)
 
@@ -381,11 +418,12 @@ class SafetyFilter:
 # re-implemented: the anchors' inverse dynamics come from the forward model
 # ``dynamics.arm_qdd_cs`` (through ``_fast._arm_v``), affine in τ.
 
-# From this many agents on, the kernel's pair candidates come from the core's cell list
-# (``kernels.rk4._cells``, cells of side ≥ R) instead of all pairs; measured by
-# ``tests/test_safety.py``'s timing note (the filter's kernel, 16 → 256 agents): all pairs win
-# below it. (control3's pairs: ``control.PAIR_SEARCH_MIN_N`` k-d tree, ``rk4.CELL_LIST_MIN_N``.)
-CELL_LIST_MIN_N = 64
+# Pair candidates: all pairs below ``PAIR_SEARCH_MIN_N`` agents (control3's k-d tree threshold,
+# ``model.control``), the core's cell list (``kernels.rk4._cells``) from there on. Measured for the
+# filter's kernel (one thread, process time, uniform positions with 0.4 and 3 agents within R per
+# agent): the cell list costs 1.12× all pairs at n = 16, 1.04 / 1.03× at 96, 0.96 / 1.02× at
+# 128, 0.86 / 0.90× at 256 and 0.50 / 0.59× at 1024: the crossover is at 96–192, so the
+# constant is reused.
 LANES = 256  # agents per chunk of the kernel (whole envs, at least one)
 
 if _fast.ENABLED:
@@ -502,25 +540,30 @@ if _fast.ENABLED:
     @numba.njit(**_opts)
     def _half_spaces(q, e0, G, Ln, R, R2, rs, cells, ptr):
         """Every lane's half-spaces (CSR: ``ptr``, and the returned normals and bounds) against
-        the agents it senses (``‖q_i − q_j‖ < R``), candidates from all pairs or, with ``cells``
-        (and a finite env), from the core's cell list: the 3×3 cells around the agent's own (of
-        side ≥ R·(1 + 10⁻⁹): every pair within R lies in adjacent cells, with a margin far
-        above the round-off of the cell coordinates)."""
+        the agents it senses (``‖q_i − q_j‖ < R``). Candidates: all pairs, or with ``cells`` (and
+        a finite env) the 3×3 cells around the agent's own in the core's cell list, its side
+        padded to ``R·(1 + 10⁻⁹ + 4·10⁻¹⁵·n)``: the computed cell coordinates ``(x − x_min)/side``
+        (at most ``4n + 16``) carry a relative round-off ≤ 2⁻⁵² each, so a pair within R differs
+        by < 1 in both coordinates and lies in adjacent cells. The same ``d² < R²`` test then
+        keeps the same pairs as all pairs; the certificate is a min over them (any order)."""
         n = q.shape[1]
         NX = np.empty(4 * G * n + 16)
         NY = np.empty_like(NX)
         B = np.empty_like(NX)
         cand = np.empty(n, dtype=np.int64)
+        d2 = np.empty(n)
         cnt = 0
         for g in range(G):
             Q = q[e0 + g]
+            xs = Ln[_X0, g * n : (g + 1) * n]  # Q's columns, contiguous
+            ys = Ln[_Y0, g * n : (g + 1) * n]
             rho = Ln[_RHO, g * n : (g + 1) * n]
             use_cells = cells and np.all(np.isfinite(Q))
             if use_cells:
-                head, nxt, cx, cy, ncx, ncy = _fast._cells(Q, R * (1.0 + 1e-9))
+                head, nxt, cx, cy, ncx, ncy = _fast._cells(Q, R * (1.0 + 1e-9 + 4e-15 * n))
             for i in range(n):
                 ptr[g * n + i] = cnt
-                nc = 0  # the candidates j ≠ i
+                nc = 0  # the candidates j ≠ i within R
                 if use_cells:
                     for a in range(max(cx[i] - 1, 0), min(cx[i] + 2, ncx)):
                         for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
@@ -531,8 +574,14 @@ if _fast.ENABLED:
                                     nc += 1
                                 j = nxt[j]
                 else:
+                    xi = xs[i]
+                    yi = ys[i]
+                    for j in range(n):  # vectorised: the distances first, then the few within R
+                        dx = xi - xs[j]
+                        dy = yi - ys[j]
+                        d2[j] = dx * dx + dy * dy
                     for j in range(n):
-                        if j != i:
+                        if j != i and d2[j] < R2:
                             cand[nc] = j
                             nc += 1
                 if cnt + nc > NX.shape[0]:  # room for every candidate
@@ -617,8 +666,8 @@ if _fast.ENABLED:
                     Ln[_T1, l] = theta[i, 0]
                     Ln[_T2, l] = theta[i, 1]
                     Ln[_T3, l] = theta[i, 2]
-                    Ln[_PX, l] = tau[e, i, 0]
-                    Ln[_PY, l] = tau[e, i, 1]
+                    Ln[_PX, l] = min(max(tau[e, i, 0], -tau_max), tau_max)  # np.clip's values
+                    Ln[_PY, l] = min(max(tau[e, i, 1], -tau_max), tau_max)
                     sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
                     Ln[_RHO, l] = sp * sp / (2.0 * A) + sp * dt
             NX, NY, B = _half_spaces(q, e0, Ge, Ln, R, R2, rs, cells, ptr)
