@@ -331,6 +331,34 @@ def test_env_option_errors() -> None:
         BatchCore(scenario="fixed", safety_filter=True)
 
 
+@pytest.mark.skipif(not safety._fast.ENABLED, reason="numba not installed")
+def test_kernel_substep_points_are_the_envs() -> None:
+    """The kernel's lane simulation (the env's RK4 step of a held torque, recompiled inline so
+    that it vectorises) gives bitwise the env's substep points (``hold_steps``)."""
+    from setagg_env.kernels import env_step as fe
+
+    rng = np.random.default_rng(7)
+    E, n, K, h = 5, 16, 5, 0.01
+    q = rng.uniform(-4, 4, (E, n, 2))
+    qd = rng.uniform(-3, 3, q.shape)
+    tau = rng.uniform(-20, 20, q.shape)
+    theta = np.ascontiguousarray(np.tile(dy.PAPER_THETA, (n, 1)) * rng.uniform(0.8, 1.2, (n, 1)))
+    W = np.zeros((safety._P + 2 * K, E * n))
+    for row, a in zip((safety._X0, safety._Y0, safety._VX0, safety._VY0), (*q.T, *qd.T)):
+        W[row] = a.T.ravel()
+    W[safety._TX], W[safety._TY] = tau[..., 0].ravel(), tau[..., 1].ravel()
+    for r in range(3):
+        W[safety._T1 + r] = np.tile(theta[:, r], E)
+    safety._simulate(W, E * n, h, K)
+    for k in range(1, K + 1):
+        x, v = np.empty_like(q), np.empty_like(q)
+        fe.hold_steps_serial(q, qd, tau, h, k, theta, False, x, v, np.full((E, n), np.inf))
+        p = W[safety._P + 2 * (k - 1) : safety._P + 2 * k].T.reshape(E, n, 2)
+        np.testing.assert_array_equal(p, x)
+    end = W[[safety._VX, safety._VY]].T.reshape(E, n, 2)
+    np.testing.assert_array_equal(end, v)
+
+
 def _lattice_states(n: int, E: int, R: float, seed: int) -> tuple[np.ndarray, ...]:
     """``(q, qd, tau)`` of ``E`` envs of ``n`` arms: env 0 on a square lattice of spacing exactly
     R (lattice neighbours exactly R apart: not sensed) with agent 1 moved to just inside R of
