@@ -139,7 +139,9 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         col = info["collided"].any(-1) & alive
         collisions += col
         ever_collided |= col
-        min_pair = np.minimum(min_pair, np.where(alive, info["swept_min_pair_dist"].min(-1), np.inf))
+        min_pair = np.minimum(
+            min_pair, np.where(alive, info["swept_min_pair_dist"].min(-1), np.inf)
+        )
         clipped += np.where(alive, info["clipped"].mean(-1), 0.0)
         if filtered:
             active += np.where(alive, info["filter_active"].mean(-1), 0.0)
@@ -400,8 +402,9 @@ def plot_results(
 ) -> list[Path]:
     """``metrics.png`` (:func:`metrics_figure`) and ``trajectories.png``
     (:func:`trajectories_figure`) into ``out``."""
+    r = make_core(env_options, 1).r
     return [
-        metrics_figure(results, out / "metrics.png", title),
+        metrics_figure(results, out / "metrics.png", title, r=r),
         trajectories_figure(results, batches, env_options, out / "trajectories.png", seed0),
     ]
 
@@ -416,15 +419,20 @@ METRIC_PANELS = [
 ]
 
 
-def metrics_figure(results: dict[str, dict[str, float]], path: Path, title: str = "") -> Path:
-    """The metrics side by side, one bar per policy (log scales where values span decades; a
-    time to ε never reached reads "not reached")."""
+def metrics_figure(
+    results: dict[str, dict[str, float]], path: Path, title: str = "", r: float | None = None
+) -> Path:
+    """The metrics side by side, one bar per policy (log scales where values span more than a
+    decade; a time to ε never reached reads "not reached"); ``r``: the collision distance,
+    drawn on the pair-distance panel."""
     plt = _pyplot()
     names = list(results)
     colors = [plt.cm.tab10(i % 10) for i in range(len(names))]
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
     for ax, (k, lab, log) in zip(axes.ravel(), METRIC_PANELS):
         vals = np.array([results[nm][k] for nm in names], dtype=float)
+        pos = vals[np.isfinite(vals) & (vals > 0)]
+        log = log and pos.size > 0 and pos.max() > 10 * pos.min()
         fin = np.isfinite(vals) & ((not log) | (vals > 0))
         ax.bar(np.flatnonzero(fin), vals[fin], color=[c for c, f in zip(colors, fin) if f])
         if log and fin.any():
@@ -440,6 +448,10 @@ def metrics_figure(results: dict[str, dict[str, float]], path: Path, title: str 
         ticks = [nm.replace(":", ":\n").replace(",", ", ") for nm in names]
         ax.set_xticks(range(len(names)), ticks, rotation=30, ha="right", fontsize=7.5)
         ax.set_xlim(-0.6, len(names) - 0.4)
+        if k == "min_pair_dist" and r is not None:
+            ax.axhline(r, color="k", ls="--", lw=1)
+            ax.text(0.01, r, f" r = {r:g}", transform=ax.get_yaxis_transform(),
+                    va="top", ha="left", fontsize=7)  # fmt: skip
         ax.set_title(lab, fontsize=10)
         ax.grid(axis="y", alpha=0.3, which="both")
     fig.suptitle(title or "evaluation", fontsize=10)

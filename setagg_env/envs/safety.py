@@ -12,7 +12,8 @@ with the env's integrator: every substep point in its half-space (and within ``r
 start), and its braking ball ``B(q_i(dt), ρ(q̇_i(dt)))`` in the half-space at the end, with
 ``‖q̇_i(dt)‖ ≤ v_max``. Half-spaces are convex, so the swept segments of a pair stay ``≥ r_s``
 apart, and the next state is in ``S`` again. The braking backup certifies from every state of
-``S`` where Lemma B (checked at run time, ``braking_lemma_slack``) holds.
+``S`` where Lemma B holds (proven for the arm by :mod:`setagg_env.envs.braking`, docs/safety.md
+§3; also checked at run time, ``braking_lemma_slack``).
 """
 
 from __future__ import annotations
