@@ -473,8 +473,12 @@ def trajectories_figure(
     plt = _pyplot()
     names = list(results)
     x0 = make_core(env_options, 1).x0
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False)
-    for ax, nm in zip(axes[0], names):
+    ncol = min(len(names), 3)
+    nrow = -(-len(names) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.8 * nrow), squeeze=False)
+    for ax in axes.ravel()[len(names) :]:
+        ax.set_visible(False)
+    for ax, nm in zip(axes.ravel(), names):
         tr = batches[nm].traj
         if tr.shape[-1] == 2:
             o = x0.outline() + batches[nm].shift0 if hasattr(x0, "outline") else None
