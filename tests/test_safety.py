@@ -6,6 +6,8 @@ swept collision detection), applying the filtered torque as the normalized actio
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -411,3 +413,34 @@ def test_cell_list_candidates_equal_all_pairs(n: int, E: int, monkeypatch) -> No
     if f_nb.numba:  # the kernel (cell list) and the numpy path (k-d tree) agree
         np.testing.assert_allclose(out["search"][0][0], out["search"][1][0], atol=1e-9)
         assert (active == out["search"][1][1]).all() and (infeasible == out["search"][1][3]).all()
+
+
+LEARNED = Path(__file__).resolve().parents[1] / "docs/results/models/collision-star-final"
+
+
+@pytest.mark.parametrize("filtered", [True, False])
+def test_shipped_learned_collision_policy_behind_the_filter(filtered: bool) -> None:
+    """The shipped learned collision policy (its final model, high gains on control3) through the
+    env option, seeded episodes at the env defaults: 0 collisions with the filter; without it
+    the same starts collide (so the check can fail)."""
+    pytest.importorskip("stable_baselines3")
+    from baselines.evaluate import make_policy
+
+    pol = make_policy(str(LEARNED), {"scenario": "collision-star"})
+    b = BatchCore(
+        num_envs=3, scenario="collision-star", randomize=True, action=pol.env_action,
+        safety_filter=filtered,
+    )  # fmt: skip
+    b.reset(seeds=[21, 22, 23])
+    pol.reset(21)
+    obs, closest, collided = b.observe(), np.inf, 0
+    for _ in range(150):
+        obs, _, _, _, info = b.step(pol.act_batch(obs))
+        closest = min(closest, float(info["swept_min_pair_dist"].min()))
+        collided += int(info["collided"].sum())
+        if filtered:
+            assert not info["filter_infeasible"].any()
+    if filtered:
+        assert collided == 0 and closest >= b.r, (collided, closest)
+    else:
+        assert collided > 0 and closest < b.r, (collided, closest)
