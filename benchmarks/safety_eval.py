@@ -230,8 +230,8 @@ def tables(res: dict[str, Any]) -> str:
     out.append(
         "\n### Lemma B on a grid (the proof on the continuum: docs/safety.md §3) and the constants\n"
     )
-    out.append("| config | " + " | ".join(res["lemma"]["defaults"]) + " |")
-    out.append("|" + "---|" * (1 + len(res["lemma"]["defaults"])))
+    out.append("| config | " + " | ".join(next(iter(res["lemma"].values()))) + " |")
+    out.append("|" + "---|" * (1 + len(next(iter(res["lemma"].values())))))
     for cname, lm in res["lemma"].items():
         out.append(f"| {cname} | " + " | ".join(fmt(v) for v in lm.values()) + " |")
     if res.get("timing"):
@@ -304,6 +304,34 @@ def versus_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out) + "\n"
 
 
+def episodes(a: argparse.Namespace, res: dict[str, Any], out: Path) -> None:
+    """Lemma B's grid and every (config, scenario, proposal, filter) row into ``res``; the JSON is
+    rewritten after each row (a long run can be read while it goes)."""
+    for cname in a.configs:
+        c = CONFIGS[cname]
+        res["lemma"][cname] = lemma_grid(c)
+        print(f"[lemma] {cname}: {res['lemma'][cname]}", flush=True)
+        steps = int(round(a.seconds / c["dt"]))
+        rows = res["episodes"][cname] = []
+        for sc in a.scenarios:
+            runs = [(p, True) for p in a.policies] + [("control3", False)]
+            runs += [("learned", False)] if a.learned else []
+            for pol, filt in runs:
+                t0 = time.perf_counter()
+                r = rollout(sc, c, list(range(a.episodes)), steps, pol, filt)
+                r["wall_s"] = time.perf_counter() - t0
+                rows.append(r)
+                print(
+                    f"[{cname}] {sc} {pol} filter={'on' if filt else 'off'}: "
+                    f"{r['episodes_with_collision']}/{r['episodes']} episodes collided, closest "
+                    f"{r['closest_swept_pair']:.4f}, "
+                    f"final max d0 {r['final_max_dist_x0_median']:.3g}"
+                    f", infeasible {r['infeasible_agent_steps']}, {r['wall_s']:.1f} s",
+                    flush=True,
+                )
+                (out / "results.json").write_text(json.dumps(res, indent=1))
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200)
@@ -353,29 +381,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     res: dict[str, Any] = {"args": vars(a), "episodes": {}, "lemma": {}, "timing": []}
     t_all = time.perf_counter()
-    for cname in a.configs:
-        c = CONFIGS[cname]
-        res["lemma"][cname] = lemma_grid(c)
-        print(f"[lemma] {cname}: {res['lemma'][cname]}", flush=True)
-        steps = int(round(a.seconds / c["dt"]))
-        rows = res["episodes"][cname] = []
-        for sc in a.scenarios:
-            runs = [(p, True) for p in a.policies] + [("control3", False)]
-            runs += [("learned", False)] if a.learned else []
-            for pol, filt in runs:
-                t0 = time.perf_counter()
-                r = rollout(sc, c, list(range(a.episodes)), steps, pol, filt)
-                r["wall_s"] = time.perf_counter() - t0
-                rows.append(r)
-                print(
-                    f"[{cname}] {sc} {pol} filter={'on' if filt else 'off'}: "
-                    f"{r['episodes_with_collision']}/{r['episodes']} episodes collided, closest "
-                    f"{r['closest_swept_pair']:.4f}, "
-                    f"final max d0 {r['final_max_dist_x0_median']:.3g}"
-                    f", infeasible {r['infeasible_agent_steps']}, {r['wall_s']:.1f} s",
-                    flush=True,
-                )
-                (out / "results.json").write_text(json.dumps(res, indent=1))
+    episodes(a, res, out)
     if not a.no_timing:
         for pol in ("random", "control3"):
             for E in (1, 64, 1024):

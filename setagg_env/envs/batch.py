@@ -85,20 +85,7 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
     sc: Scenario = make_scenario(cfg.scenario)
     law = sc.law
     out: dict[str, Any] = {"scenario": sc, "law": law}
-    out["dt"] = positive("dt", cfg.dt)
-    out["substeps"] = positive_int("substeps", cfg.substeps)
-    if cfg.max_cycles is None:
-        cycles = sc.t_final / out["dt"]
-        if not cycles <= MAX_DEFAULT_CYCLES:
-            raise ValueError(
-                f"dt={out['dt']!r} makes {cycles:.3g} control periods of the scenario's "
-                f"t_final={sc.t_final:g} s (at most {MAX_DEFAULT_CYCLES:g}): raise dt or set "
-                "max_cycles"
-            )
-        out["max_cycles"] = max(1, int(round(cycles)))
-    else:
-        out["max_cycles"] = positive_int("max_cycles", cfg.max_cycles)
-    out["tau_max"] = positive("tau_max", cfg.tau_max)
+    out.update(_resolve_timing(cfg, sc))
     rw = cfg.reward
     out["reward"] = (
         RewardWeights()
@@ -107,35 +94,8 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
         if isinstance(rw, RewardWeights)
         else _from_mapping("reward", RewardWeights, rw)
     )
-    rz = cfg.randomize
-    if rz is False or rz is None:
-        out["randomize"] = None
-    elif rz is True:
-        out["randomize"] = Randomization()
-    elif isinstance(rz, Randomization):
-        out["randomize"] = rz
-    elif isinstance(rz, dict):
-        out["randomize"] = _from_mapping("randomize", Randomization, rz)
-    else:
-        raise ValueError(f"randomize must be a bool, a dict or a Randomization, got {rz!r}")
-    if (
-        out["randomize"] is not None
-        and out["randomize"].graph is not None
-        and not sc.graph.is_fixed
-    ):
-        raise ValueError(
-            "randomize.graph needs a fixed-graph scenario; "
-            f"{sc.name!r} switches graphs: set randomize.graph=None"
-        )
-    law_R = getattr(law, "R", None)
-    R = cfg.sensing_radius if cfg.sensing_radius is not None else law_R
-    out["R"] = None if R is None else positive("sensing_radius", R)
-    r = cfg.safety_radius if cfg.safety_radius is not None else getattr(law, "r", None)
-    out["r"] = None if r is None else positive("safety_radius", r)
-    if out["R"] is not None and out["r"] is not None and not out["R"] > out["r"]:
-        raise ValueError(
-            f"sensing_radius must be > safety_radius (R > r > 0), got R={out['R']}, r={out['r']}"
-        )
+    out["randomize"] = _resolve_randomization(cfg.randomize, sc)
+    out.update(_resolve_radii(cfg, law))
     _check_scenario(sc, law, out["randomize"], out["r"])
     out["K"], out["S"] = _slots(cfg, sc, out["randomize"], out["R"])
     if not isinstance(cfg.terminate_on_collision, bool):
@@ -163,6 +123,60 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
         )
     rz_ = out["randomize"]
     check_starts(sc, rz_, out["state_bound"], min_separation_for(rz_, law, out["r"]))
+    return out
+
+
+def _resolve_timing(cfg: EnvConfig, sc: Scenario) -> dict[str, Any]:
+    """``dt``, ``substeps``, ``max_cycles`` (default: the scenario's ``t_final / dt``), ``tau_max``."""
+    out: dict[str, Any] = {"dt": positive("dt", cfg.dt)}
+    out["substeps"] = positive_int("substeps", cfg.substeps)
+    if cfg.max_cycles is None:
+        cycles = sc.t_final / out["dt"]
+        if not cycles <= MAX_DEFAULT_CYCLES:
+            raise ValueError(
+                f"dt={out['dt']!r} makes {cycles:.3g} control periods of the scenario's "
+                f"t_final={sc.t_final:g} s (at most {MAX_DEFAULT_CYCLES:g}): raise dt or set "
+                "max_cycles"
+            )
+        out["max_cycles"] = max(1, int(round(cycles)))
+    else:
+        out["max_cycles"] = positive_int("max_cycles", cfg.max_cycles)
+    out["tau_max"] = positive("tau_max", cfg.tau_max)
+    return out
+
+
+def _resolve_randomization(rz: Any, sc: Scenario) -> Randomization | None:
+    """The ``randomize`` option as a :class:`Randomization` (``None``: the scenario's start)."""
+    if rz is False or rz is None:
+        return None
+    if rz is True:
+        out = Randomization()
+    elif isinstance(rz, Randomization):
+        out = rz
+    elif isinstance(rz, dict):
+        out = _from_mapping("randomize", Randomization, rz)
+    else:
+        raise ValueError(f"randomize must be a bool, a dict or a Randomization, got {rz!r}")
+    if out.graph is not None and not sc.graph.is_fixed:
+        raise ValueError(
+            "randomize.graph needs a fixed-graph scenario; "
+            f"{sc.name!r} switches graphs: set randomize.graph=None"
+        )
+    return out
+
+
+def _resolve_radii(cfg: EnvConfig, law: Any) -> dict[str, float | None]:
+    """The sensing radius ``R`` and collision radius ``r`` (defaults: the law's), ``R > r``."""
+    R = cfg.sensing_radius if cfg.sensing_radius is not None else getattr(law, "R", None)
+    r = cfg.safety_radius if cfg.safety_radius is not None else getattr(law, "r", None)
+    out = {
+        "R": None if R is None else positive("sensing_radius", R),
+        "r": None if r is None else positive("safety_radius", r),
+    }
+    if out["R"] is not None and out["r"] is not None and not out["R"] > out["r"]:
+        raise ValueError(
+            f"sensing_radius must be > safety_radius (R > r > 0), got R={out['R']}, r={out['r']}"
+        )
     return out
 
 
