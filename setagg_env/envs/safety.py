@@ -642,8 +642,170 @@ if _fast.ENABLED:
             bx, by = 0.0, 0.0
         return sx, sy, bx, by
 
+    @numba.njit(inline="always", **_opts)
+    def _load_lanes(q, qd, tau, theta, e0, Ge, Ln, A, dt, tau_max):
+        """The rows ``_X0.._RHO`` of the lanes of envs ``e0..e0+Ge``: state, θ, clipped proposal, ρ."""
+        n = q.shape[1]
+        for g in range(Ge):
+            e = e0 + g
+            for i in range(n):
+                l = g * n + i
+                Ln[_X0, l] = q[e, i, 0]
+                Ln[_Y0, l] = q[e, i, 1]
+                Ln[_VX0, l] = qd[e, i, 0]
+                Ln[_VY0, l] = qd[e, i, 1]
+                Ln[_T1, l] = theta[i, 0]
+                Ln[_T2, l] = theta[i, 1]
+                Ln[_T3, l] = theta[i, 2]
+                Ln[_PX, l] = min(max(tau[e, i, 0], -tau_max), tau_max)  # np.clip's values
+                Ln[_PY, l] = min(max(tau[e, i, 1], -tau_max), tau_max)
+                sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
+                Ln[_RHO, l] = sp * sp / (2.0 * A) + sp * dt
+
+    @numba.njit(inline="always", **_opts)
+    def _certify_proposals(Ln, W, idx, act, L, e0, n, theta, cert, A_brake, dt, cap, tau_max,
+                           out, active, infeas, corr):  # fmt: skip
+        """Step 1: every proposal; the certified ones are written unchanged, the others get their
+        anchors and are listed in ``act[:na]`` and ``idx[:na]``; returns ``na``."""
+        for t in range(L):
+            idx[t] = t
+            W[_TX, t] = Ln[_PX, t]
+            W[_TY, t] = Ln[_PY, t]
+        _certify(Ln, W, idx, L, *cert)
+        na = 0
+        for l in range(L):
+            e = e0 + l // n
+            i = l % n
+            corr[e, i] = 0.0
+            infeas[e, i] = False
+            f0 = W[_S, l]
+            if f0 >= 0.0:
+                out[e, i, 0] = Ln[_PX, l]
+                out[e, i, 1] = Ln[_PY, l]
+                active[e, i] = False
+                continue
+            active[e, i] = True
+            Ln[_F0, l] = f0
+            Ln[_FOUND, l] = 0.0
+            Ln[_BX, l], Ln[_BY, l], Ln[_KX, l], Ln[_KY, l] = _anchor_torques(
+                Ln[_Y0, l], Ln[_VX0, l], Ln[_VY0, l], Ln[_PX, l], Ln[_PY, l], theta[i],
+                A_brake, dt, cap, tau_max,
+            )  # fmt: skip
+            act[na] = l
+            idx[na] = l
+            na += 1
+        return na
+
+    @numba.njit(inline="always", **_opts)
+    def _first_anchor(Ln, W, idx, srch, na, cert):
+        """Step 2: the first certified anchor of the lanes ``idx[:na]`` (the speed-capped
+        proposal, then the backup) opens its bracket; those lanes into ``srch``, returns their
+        count."""
+        m = na
+        ns = 0
+        for k in range(2):
+            if m == 0:
+                break
+            for t in range(m):
+                l = idx[t]
+                W[_TX, t] = Ln[_BX, l] if k == 0 else Ln[_KX, l]
+                W[_TY, t] = Ln[_BY, l] if k == 0 else Ln[_KY, l]
+            _certify(Ln, W, idx, m, *cert)
+            left = 0
+            for t in range(m):
+                l = idx[t]
+                f1 = W[_S, t]
+                if f1 >= 0.0:
+                    if k == 1:
+                        Ln[_BX, l] = Ln[_KX, l]
+                        Ln[_BY, l] = Ln[_KY, l]
+                    Ln[_FOUND, l] = 1.0
+                    Ln[_LO, l] = 0.0
+                    Ln[_HI, l] = 1.0
+                    Ln[_SIDE, l] = 0.0
+                    Ln[_FLO, l] = max(Ln[_F0, l], -1e3)
+                    Ln[_FHI, l] = f1
+                    srch[ns] = l
+                    ns += 1
+                else:
+                    idx[left] = l  # compacted in place (left ≤ t)
+                    left += 1
+            m = left
+        return ns
+
+    @numba.njit(inline="always", **_opts)
+    def _search_round(Ln, W, idx, srch, ns, cert):
+        """Step 3, one round: false position (Illinois) on the slack of the segment proposal →
+        anchor for the lanes ``srch[:ns]`` still searching; returns how many were (0: done)."""
+        # bracket [lo, hi] with slack(lo) < 0 ≤ slack(hi), a lane stopping once hi − lo ≤ 10⁻³
+        # or slack(hi) ≤ 10⁻⁵; hi is always certified
+        m = 0
+        for u in range(ns):
+            l = srch[u]
+            lo = Ln[_LO, l]
+            hi = Ln[_HI, l]
+            fhi = Ln[_FHI, l]
+            if hi - lo <= 1e-3 or fhi <= 1e-5:
+                continue
+            lam = hi - fhi * (hi - lo) / (fhi - Ln[_FLO, l])
+            w = 0.02 * (hi - lo)  # keep strictly inside the bracket
+            lam = min(max(lam, lo + w), hi - w)
+            Ln[_LAM, l] = lam
+            px = Ln[_PX, l]
+            py = Ln[_PY, l]
+            W[_TX, m] = px + lam * (Ln[_BX, l] - px)
+            W[_TY, m] = py + lam * (Ln[_BY, l] - py)
+            idx[m] = l
+            m += 1
+        if m == 0:
+            return 0
+        _certify(Ln, W, idx, m, *cert)
+        for t in range(m):
+            l = idx[t]
+            f = W[_S, t]
+            if f >= 0.0:
+                Ln[_HI, l] = Ln[_LAM, l]
+                Ln[_FHI, l] = f
+                if Ln[_SIDE, l] == 1.0:
+                    Ln[_FLO, l] *= 0.5
+                Ln[_SIDE, l] = 1.0
+            else:
+                Ln[_LO, l] = Ln[_LAM, l]
+                Ln[_FLO, l] = max(f, -1e3)
+                if Ln[_SIDE, l] == -1.0:
+                    Ln[_FHI, l] *= 0.5
+                Ln[_SIDE, l] = -1.0
+        return m
+
+    @numba.njit(inline="always", **_opts)
+    def _write_filtered(Ln, act, na, e0, n, tau_max, out, infeas, corr):
+        """Step 4: the lanes ``act[:na]`` the filter changed get the certified end of their
+        segment, else the backup (flagged infeasible), clipped, and the correction."""
+        for u in range(na):
+            l = act[u]
+            e = e0 + l // n
+            i = l % n
+            px = Ln[_PX, l]
+            py = Ln[_PY, l]
+            ox = Ln[_KX, l]  # the backup, if nothing certifies
+            oy = Ln[_KY, l]
+            found = Ln[_FOUND, l] > 0.0
+            if found:
+                hi = Ln[_HI, l]
+                ox = px + hi * (Ln[_BX, l] - px)
+                oy = py + hi * (Ln[_BY, l] - py)
+            infeas[e, i] = not found
+            if not (np.isfinite(ox) and np.isfinite(oy)):  # a non-finite proposal
+                ox, oy = Ln[_KX, l], Ln[_KY, l]
+            ox = min(max(ox, -tau_max), tau_max)
+            oy = min(max(oy, -tau_max), tau_max)
+            out[e, i, 0] = ox
+            out[e, i, 1] = oy
+            corr[e, i] = np.sqrt((ox - px) ** 2 + (oy - py) ** 2) / tau_max
+
     def _filter_py(q, qd, tau, theta, h, K, R, R2, rs, A, A_brake, dt, vmax, reach, iters,
                    tau_max, G, cells, out, active, infeas, corr):  # fmt: skip
+        """The filter over chunks of ``G`` envs (lanes): load, half-spaces, steps 1–4."""
         E, n, _ = q.shape
         cap = 0.9 * vmax
         for ch in numba.prange((E + G - 1) // G):  # chunks of G envs (threads take whole chunks)
@@ -656,144 +818,16 @@ if _fast.ENABLED:
             act = np.empty(L, dtype=np.int64)
             srch = np.empty(L, dtype=np.int64)
             ptr = np.empty(L + 1, dtype=np.int64)
-            for g in range(Ge):
-                e = e0 + g
-                for i in range(n):
-                    l = g * n + i
-                    Ln[_X0, l] = q[e, i, 0]
-                    Ln[_Y0, l] = q[e, i, 1]
-                    Ln[_VX0, l] = qd[e, i, 0]
-                    Ln[_VY0, l] = qd[e, i, 1]
-                    Ln[_T1, l] = theta[i, 0]
-                    Ln[_T2, l] = theta[i, 1]
-                    Ln[_T3, l] = theta[i, 2]
-                    Ln[_PX, l] = min(max(tau[e, i, 0], -tau_max), tau_max)  # np.clip's values
-                    Ln[_PY, l] = min(max(tau[e, i, 1], -tau_max), tau_max)
-                    sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
-                    Ln[_RHO, l] = sp * sp / (2.0 * A) + sp * dt
+            _load_lanes(q, qd, tau, theta, e0, Ge, Ln, A, dt, tau_max)
             NX, NY, B = _half_spaces(q, e0, Ge, Ln, R, R2, rs, cells, ptr)
             cert = (h, K, ptr, NX, NY, B, reach, vmax, A, dt)
-            # 1. every proposal; the certified ones are applied unchanged
-            for t in range(L):
-                idx[t] = t
-                W[_TX, t] = Ln[_PX, t]
-                W[_TY, t] = Ln[_PY, t]
-            _certify(Ln, W, idx, L, *cert)
-            na = 0
-            for l in range(L):
-                e = e0 + l // n
-                i = l % n
-                corr[e, i] = 0.0
-                infeas[e, i] = False
-                f0 = W[_S, l]
-                if f0 >= 0.0:
-                    out[e, i, 0] = Ln[_PX, l]
-                    out[e, i, 1] = Ln[_PY, l]
-                    active[e, i] = False
-                    continue
-                active[e, i] = True
-                Ln[_F0, l] = f0
-                Ln[_FOUND, l] = 0.0
-                Ln[_BX, l], Ln[_BY, l], Ln[_KX, l], Ln[_KY, l] = _anchor_torques(
-                    Ln[_Y0, l], Ln[_VX0, l], Ln[_VY0, l], Ln[_PX, l], Ln[_PY, l], theta[i],
-                    A_brake, dt, cap, tau_max,
-                )  # fmt: skip
-                act[na] = l
-                idx[na] = l
-                na += 1
-            # 2. the first certified anchor: the speed-capped proposal, then the backup
-            m = na
-            ns = 0
-            for k in range(2):
-                if m == 0:
-                    break
-                for t in range(m):
-                    l = idx[t]
-                    W[_TX, t] = Ln[_BX, l] if k == 0 else Ln[_KX, l]
-                    W[_TY, t] = Ln[_BY, l] if k == 0 else Ln[_KY, l]
-                _certify(Ln, W, idx, m, *cert)
-                left = 0
-                for t in range(m):
-                    l = idx[t]
-                    f1 = W[_S, t]
-                    if f1 >= 0.0:
-                        if k == 1:
-                            Ln[_BX, l] = Ln[_KX, l]
-                            Ln[_BY, l] = Ln[_KY, l]
-                        Ln[_FOUND, l] = 1.0
-                        Ln[_LO, l] = 0.0
-                        Ln[_HI, l] = 1.0
-                        Ln[_SIDE, l] = 0.0
-                        Ln[_FLO, l] = max(Ln[_F0, l], -1e3)
-                        Ln[_FHI, l] = f1
-                        srch[ns] = l
-                        ns += 1
-                    else:
-                        idx[left] = l  # compacted in place (left ≤ t)
-                        left += 1
-                m = left
-            # 3. the segment proposal → anchor: ``iters`` rounds of false position (Illinois) on
-            # the slack, bracket [lo, hi] with slack(lo) < 0 ≤ slack(hi), a lane stopping once
-            # hi − lo ≤ 10⁻³ or slack(hi) ≤ 10⁻⁵; hi is always certified
+            na = _certify_proposals(Ln, W, idx, act, L, e0, n, theta, cert, A_brake, dt, cap,
+                                    tau_max, out, active, infeas, corr)  # fmt: skip
+            ns = _first_anchor(Ln, W, idx, srch, na, cert)
             for _ in range(iters):
-                m = 0
-                for u in range(ns):
-                    l = srch[u]
-                    lo = Ln[_LO, l]
-                    hi = Ln[_HI, l]
-                    fhi = Ln[_FHI, l]
-                    if hi - lo <= 1e-3 or fhi <= 1e-5:
-                        continue
-                    lam = hi - fhi * (hi - lo) / (fhi - Ln[_FLO, l])
-                    w = 0.02 * (hi - lo)  # keep strictly inside the bracket
-                    lam = min(max(lam, lo + w), hi - w)
-                    Ln[_LAM, l] = lam
-                    px = Ln[_PX, l]
-                    py = Ln[_PY, l]
-                    W[_TX, m] = px + lam * (Ln[_BX, l] - px)
-                    W[_TY, m] = py + lam * (Ln[_BY, l] - py)
-                    idx[m] = l
-                    m += 1
-                if m == 0:
+                if _search_round(Ln, W, idx, srch, ns, cert) == 0:
                     break
-                _certify(Ln, W, idx, m, *cert)
-                for t in range(m):
-                    l = idx[t]
-                    f = W[_S, t]
-                    if f >= 0.0:
-                        Ln[_HI, l] = Ln[_LAM, l]
-                        Ln[_FHI, l] = f
-                        if Ln[_SIDE, l] == 1.0:
-                            Ln[_FLO, l] *= 0.5
-                        Ln[_SIDE, l] = 1.0
-                    else:
-                        Ln[_LO, l] = Ln[_LAM, l]
-                        Ln[_FLO, l] = max(f, -1e3)
-                        if Ln[_SIDE, l] == -1.0:
-                            Ln[_FHI, l] *= 0.5
-                        Ln[_SIDE, l] = -1.0
-            # 4. the certified end, else the backup (flagged)
-            for u in range(na):
-                l = act[u]
-                e = e0 + l // n
-                i = l % n
-                px = Ln[_PX, l]
-                py = Ln[_PY, l]
-                ox = Ln[_KX, l]  # the backup, if nothing certifies
-                oy = Ln[_KY, l]
-                found = Ln[_FOUND, l] > 0.0
-                if found:
-                    hi = Ln[_HI, l]
-                    ox = px + hi * (Ln[_BX, l] - px)
-                    oy = py + hi * (Ln[_BY, l] - py)
-                infeas[e, i] = not found
-                if not (np.isfinite(ox) and np.isfinite(oy)):  # a non-finite proposal
-                    ox, oy = Ln[_KX, l], Ln[_KY, l]
-                ox = min(max(ox, -tau_max), tau_max)
-                oy = min(max(oy, -tau_max), tau_max)
-                out[e, i, 0] = ox
-                out[e, i, 1] = oy
-                corr[e, i] = np.sqrt((ox - px) ** 2 + (oy - py) ** 2) / tau_max
+            _write_filtered(Ln, act, na, e0, n, tau_max, out, infeas, corr)
 
     _filter_parallel = numba.njit(parallel=True, **_opts)(_filter_py)
     _filter_serial = numba.njit(**_opts)(_fast._serial_copy(_filter_py))
