@@ -273,6 +273,12 @@ def front_figure(
         axis.set_major_formatter(ScalarFormatter())
         axis.set_minor_formatter(ScalarFormatter() if axis is ax.yaxis else plt.NullFormatter())
     ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5)))
+    lo, hi = ax.get_xlim()
+    if np.floor(np.log10(lo)) == np.floor(np.log10(hi)):  # no power of ten inside: label 2, 3, 5
+        from matplotlib.ticker import FuncFormatter
+
+        ax.xaxis.set_minor_locator(LogLocator(subs=(1.5, 2, 3, 5, 7)))
+        ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:.2g}".replace("e+0", "e")))
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
     _save_figure(fig, path)
 
