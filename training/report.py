@@ -386,7 +386,6 @@ def _write_figures(
         n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
     }
     if curve_groups:
-        n_val = len(_read_curve(next(iter(curve_groups.values()))[0])["timesteps"])
         cfg0 = _run_config(next(iter(curve_groups.values()))[0])
         v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
         v_exp = run_episodes(make_policy("expert", env_opts), v_seeds, env_opts).summary()
@@ -394,7 +393,7 @@ def _write_figures(
             curve_groups,
             v_exp,
             f"{sc.scenario.name}: validation during training ({len(v_seeds)} validation "
-            f"episodes per point, {n_val} points)",
+            "episodes per point)",
             out / "learning_curve.png",
         )
 
