@@ -63,9 +63,11 @@ def law(b: BatchCore) -> np.ndarray:
     return np.clip(np.nan_to_num(tau, nan=0.0), -b.tau_max, b.tau_max)
 
 
-def proposer(name: str, rng: np.random.Generator) -> Callable[[BatchCore, Any], np.ndarray]:
+def proposer(
+    name: str, rng: np.random.Generator, learned: Any = None
+) -> Callable[[BatchCore, Any], np.ndarray]:
     """``(core, obs) -> action`` in the core's action space: the torque proposers divided by
-    τ_max; ``learned`` is the SB3 model folder given by ``--learned`` (its own action space)."""
+    τ_max; ``learned`` is a loaded policy (``--learned``; it acts in its own action space)."""
     if name == "zero":
         return lambda b, obs: np.zeros_like(b.q)
     if name == "random":
@@ -74,23 +76,18 @@ def proposer(name: str, rng: np.random.Generator) -> Callable[[BatchCore, Any], 
         return lambda b, obs: ram(b) / b.tau_max
     if name == "control3":
         return lambda b, obs: law(b) / b.tau_max
-    if name == "learned" and LEARNED["policy"] is not None:
-        pol = LEARNED["policy"]
-        return lambda b, obs: pol.act_batch(obs)
+    if name == "learned" and learned is not None:
+        return lambda b, obs: learned.act_batch(obs)
     raise ValueError(f"unknown proposer {name!r} (learned needs --learned MODEL_FOLDER)")
 
 
-#: The learned policy (``--learned``): an SB3 model folder and the action space it acts in.
-LEARNED: dict[str, Any] = {"policy": None, "action": None, "path": None}
-
-
-def load_learned(path: str) -> None:
-    """Load ``--learned``: the policy and its training config's action space."""
+def load_learned(path: str) -> Any:
+    """The ``--learned`` SB3 model folder as a policy (``env_action``: its action space)."""
     from baselines.evaluate import make_policy
 
     pol = make_policy(path, {"scenario": "collision-star"})
     pol.reset(0)
-    LEARNED.update(policy=pol, action=pol.env_action, path=path)
+    return pol
 
 
 def rollout(
@@ -101,19 +98,20 @@ def rollout(
     policy: str,
     filtered: bool,
     option: Any = True,
+    learned: Any = None,
 ) -> dict[str, Any]:
     """Run ``len(seeds)`` episodes of ``steps`` control periods in one batch through the env's
     action pipeline (``safety_filter=option`` when ``filtered``; the proposal handed over raw, the
     pipeline clips and flags it); per-episode metrics (collided agent-steps, closest swept pair,
     final max ‖q_i‖_X0, time to ε, energy Σ‖τ‖²dt of the applied torque) and filter counters."""
-    act = {"action": LEARNED["action"]} if policy == "learned" else {}
+    act = {"action": learned.env_action} if policy == "learned" else {}
     b = BatchCore(
         num_envs=len(seeds), scenario=scenario, safety_filter=option if filtered else False,
         **config, **act,
     )  # fmt: skip
     b.reset(seeds=list(seeds))
     rng = np.random.default_rng(12345)
-    prop = proposer(policy, rng)
+    prop = proposer(policy, rng, learned)
     obs = b.observe()
     E, n = b.num_envs, b.n
     collided = np.zeros(E, dtype=np.int64)
@@ -304,7 +302,7 @@ def versus_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out) + "\n"
 
 
-def episodes(a: argparse.Namespace, res: dict[str, Any], out: Path) -> None:
+def episodes(a: argparse.Namespace, res: dict[str, Any], out: Path, learned: Any = None) -> None:
     """Lemma B's grid and every (config, scenario, proposal, filter) row into ``res``; the JSON is
     rewritten after each row (a long run can be read while it goes)."""
     for cname in a.configs:
@@ -318,7 +316,7 @@ def episodes(a: argparse.Namespace, res: dict[str, Any], out: Path) -> None:
             runs += [("learned", False)] if a.learned else []
             for pol, filt in runs:
                 t0 = time.perf_counter()
-                r = rollout(sc, c, list(range(a.episodes)), steps, pol, filt)
+                r = rollout(sc, c, list(range(a.episodes)), steps, pol, filt, learned=learned)
                 r["wall_s"] = time.perf_counter() - t0
                 rows.append(r)
                 print(
@@ -357,8 +355,8 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    learned = load_learned(a.learned) if a.learned else None
     if a.learned:
-        load_learned(a.learned)
         a.policies = [*a.policies, "learned"]
     if a.timing_only:
         res = json.loads((out / "results.json").read_text())
@@ -381,7 +379,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     res: dict[str, Any] = {"args": vars(a), "episodes": {}, "lemma": {}, "timing": []}
     t_all = time.perf_counter()
-    episodes(a, res, out)
+    episodes(a, res, out, learned)
     if not a.no_timing:
         for pol in ("random", "control3"):
             for E in (1, 64, 1024):
