@@ -255,3 +255,28 @@ def test_policy_rejects_an_env_of_another_size(trained_run):
     other = parallel_env("collision-star", max_cycles=MAX_CYCLES)
     with pytest.raises(ValueError, match="observations of size"):
         RLlibPolicy(out, env=other)
+
+
+def test_gains_space_run_is_evaluated_in_its_own_space(local_ray, tmp_path):
+    """``--option action=...`` reaches the env RLlib trains on, is written to ``config.json`` and
+    is the space ``baselines.evaluate`` rolls the checkpoint out in (issue 14, item 1)."""
+    from baselines.evaluate import make_policy, policy_env_options, run_episodes
+
+    out = tmp_path / "gains"
+    args = rllib_train.build_parser().parse_args(
+        ["--scenario", "fixed", "--iterations", "1", "--num-env-runners", "1"]
+        + ["--train-batch-size", "200", "--minibatch-size", "50", "--num-epochs", "1"]
+        + ["--max-cycles", str(MAX_CYCLES), "--hidden", "16,16", "--seed", "2", "--no-progress"]
+        + ["--option", "action={type: gains, law: control2, k: 2, position_gain: 2}"]
+        + ["--out", str(out)]
+    )
+    rllib_train.train(args)
+    action = {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["env_options"]["action"] == action
+    opts = {"scenario": "fixed", "max_cycles": MAX_CYCLES}
+    pol = make_policy(str(out), opts)
+    assert policy_env_options(pol, opts)["action"] == action
+    s = run_episodes(pol, [3, 4], opts).summary()
+    # a gains policy's torque is control2's with bounded gains: finite, no divergence
+    assert s["diverged_rate"] == 0.0 and math.isfinite(s["energy_mean"]) and s["energy_mean"] > 0

@@ -6,6 +6,7 @@
 # collision-complete: the same file with --scenario collision-complete.
 num_envs: 8
 env:
+  reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.01, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: collision-star
   randomize: {q0_range: 6.0}
   dt: 0.02
@@ -15,3 +16,7 @@ env:
   eps: 2.5
   action: {type: gains}  # control3's own gains (k, position gain) per agent
   safety_filter: true
+# Pinned to what this config's README results were trained with (the default moved on):
+timesteps: 20000000
+eval_episodes: 16
+select: time

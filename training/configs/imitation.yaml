@@ -9,7 +9,9 @@ num_envs: 16
 timesteps: 2000000
 time_limit_s: null
 eval_every: 250000
-env: {action: torque}
+env:
+  action: torque
+  reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.01, collision: 10.0, success: 2.0, global_mix: 0.0}
 normalize: {obs: false}   # the clone is fitted on raw observations
 ppo:
   learning_rate: 0.00003
@@ -22,3 +24,6 @@ ppo:
   net_arch: [256, 256]
   activation: relu
   log_std_init: -3.0
+# Pinned to what this config's README results were trained with (the default moved on):
+eval_episodes: 16
+select: time
