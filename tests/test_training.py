@@ -23,6 +23,7 @@ def _cfg(**kw):
         bc_episodes=2,
         eval_every=1024,
         eval_episodes=2,
+        select="time",  # the default's margin would tune a 40-point front per run
         env=env,
         ppo=dict(n_steps=64, batch_size=256, n_epochs=1),
         bc_epochs=2,

@@ -5,14 +5,18 @@
 # from the law. Fast shape (issue 14): 64x64 tanh nets, 64 envs x 8 agents, n_steps 128,
 # batch 8192, 4 epochs; observation normalization saved with the model; gamma 0.995 (a ~10 s
 # horizon of a 40 s episode); deterministic and stochastic validation at every eval step.
+# Selection by the margin against the analytic front on 64 validation episodes (16 were too
+# noisy to keep a checkpoint that holds on the test seeds), 40 M agent-steps, and an effort
+# weight of 0.05 (0.01 made energy almost free: the margin is a min over time AND energy).
 algo: ppo
 bc_episodes: 0
 dagger_rounds: 0
 num_envs: 64
-timesteps: 20000000      # agent-steps (each of the num_envs x n slots counts)
+timesteps: 40000000      # agent-steps (each of the num_envs x n slots counts)
 time_limit_s: 840        # stop cleanly after 14 min of training (the 15-minute budget)
 eval_every: 2000000      # agent-steps between validation evaluations
-eval_episodes: 16
+eval_episodes: 64
+select: margin           # success, then the margin against the front on the same seeds
 eval_stochastic: true
 env:
   scenario: fixed
@@ -22,7 +26,7 @@ env:
   max_cycles: 800        # 40 s episodes
   tau_max: 20.0
   eps: 0.05
-  reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.01, collision: 10.0, success: 2.0, global_mix: 0.0}
+  reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
   action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
 normalize: {obs: true, reward: false, clip_obs: 10.0}
 ppo:
