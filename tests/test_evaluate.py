@@ -37,6 +37,19 @@ def test_beats_front_by_margin():
     assert not beats_front(_row(math.nan, 70, s=0.0), grid)["beats"]
 
 
+def test_a_groups_row_is_tested_on_its_mean():
+    """The report's mean row: mean success, time and energy over seeds against the grid; one
+    seed that beats the front does not carry a group whose mean does not."""
+    from training.report import mean_target
+
+    grid = [_row(10, 100, spec="a")]
+    per = [_row(6, 70), _row(9.6, 95)]  # 1.67x and 1.04x: the mean (7.8 s, 82.5) is 1.28x
+    m = mean_target(per, grid)
+    assert m["time_to_eps_mean"] == pytest.approx(7.8) and m["energy_mean"] == pytest.approx(82.5)
+    assert m["target"]["beats"] and m["target"]["factor"] == pytest.approx(10 / 7.8)
+    assert not mean_target([_row(6, 70), _row(11, 99)], grid)["target"]["beats"]  # 8.5 s, 84.5
+
+
 def test_front_grid_and_expert_spec_on_the_command_line(tmp_path, capsys):
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*sufficient condition.*")

@@ -398,10 +398,20 @@ def _write_figures(
         )
 
 
+def mean_target(per: list[dict[str, Any]], grid: list[dict[str, Any]]) -> dict[str, Any]:
+    """The target test of a group's row: its mean success, time to ε and energy over the
+    training seeds against ``grid`` (the README's "learned row")."""
+    keys = ("success_rate", "time_to_eps_mean", "energy_mean")
+    m = {k: float(np.mean([s[k] for s in per])) for k in keys}
+    return {**m, "target": beats_front(m, grid)}
+
+
 def _target_lines(
-    learned: dict[str, list[dict[str, Any]]], groups: dict[str, list[Path]]
+    learned: dict[str, list[dict[str, Any]]],
+    groups: dict[str, list[Path]],
+    grid: list[dict[str, Any]],
 ) -> list[str]:
-    """The 20 % target table: one line per learned run."""
+    """The 20 % target table: one line per learned run, and a group's mean row."""
     lines = [
         "",
         "Target (every grid point with success ≥ the policy's is ≥ 1.2× slower to ε "
@@ -412,14 +422,17 @@ def _target_lines(
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, per in learned.items():
-        for r, s in zip(groups[name], per):
+        rows = list(zip([r.name for r in groups[name]], per))
+        if len(per) > 1:
+            rows.append((f"mean of {len(per)} seeds", mean_target(per, grid)))
+        for run_name, s in rows:
             f = s["target"]
             w = f["worst"]
             lim = "-"
             if w:
                 lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
             lines.append(
-                f"| {name} | {r.name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
+                f"| {name} | {run_name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
                 f"{fmt(s['energy_mean'])} | {fmt(f['factor'], '.3f')} | {lim} | "
                 f"{'yes' if f['beats'] else 'no'} |"
             )
@@ -471,7 +484,7 @@ def _table_md(
     sep = "|---" * (len(METRICS) + 1) + "|"
     lines = [f"{title}; commit {code_commit()}; config {config_name or '-'}", "", head, sep]
     lines += [_row_md(n, v) for n, v in rows.items()]
-    lines += _target_lines(learned, groups)
+    lines += _target_lines(learned, groups, grid)
     lines += ["", tuned_line]
     lines += _grid_lines(grid)
     return "\n".join(lines) + "\n"
@@ -504,7 +517,10 @@ def report(
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
     learned = _learned_groups(env_opts, groups, test, grid, which)
     rows.update({f"learned: {name}": per for name, per in learned.items()})
-    targets = {name: [p["target"] for p in per] for name, per in learned.items()}
+    targets: dict[str, Any] = {name: [p["target"] for p in per] for name, per in learned.items()}
+    targets.update(
+        {f"{n} (mean)": mean_target(per, grid) for n, per in learned.items() if len(per) > 1}
+    )
     title = (
         f"{sc.scenario.name} (randomized), {episodes} test episodes (seeds {test[0]}–{test[-1]}), "
         f"τ_max = {sc.tau_max:g} N·m, "
