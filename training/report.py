@@ -389,11 +389,18 @@ def _write_figures(
         cfg0 = _run_config(next(iter(curve_groups.values()))[0])
         v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
         v_exp = run_episodes(make_policy("expert", env_opts), v_seeds, env_opts).summary()
+        counts = {
+            n: int(_run_config(rs[0]).get("eval_episodes", 16)) for n, rs in curve_groups.items()
+        }
+        per = f"{len(v_seeds)} validation episodes per point"
+        if len(set(counts.values())) > 1:  # the expert line is on the first group's seeds
+            per = "validation episodes per point: " + ", ".join(
+                f"{n} {c}" for n, c in counts.items()
+            )
         learning_curves(
             curve_groups,
             v_exp,
-            f"{sc.scenario.name}: validation during training ({len(v_seeds)} validation "
-            "episodes per point)",
+            f"{sc.scenario.name}: validation during training ({per})",
             out / "learning_curve.png",
         )
 
@@ -565,6 +572,25 @@ def replot(folder: Path) -> None:
     front_figure(grid, rows["expert"][0], tuned, learned, d["title"], folder / "front.png")
 
 
+def _grid_str(values: Any) -> str:
+    return ",".join(f"{v:g}" for v in values)
+
+
+def _grid(text: str) -> tuple[float, ...]:
+    """``"0.5,1,2"`` → ``(0.5, 1.0, 2.0)``: positive, finite, distinct values."""
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+    if not all(np.isfinite(v) and v > 0 for v in vals) or len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(
+            f"grid values must be positive, finite, distinct: {text!r}"
+        )
+    return vals
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m training.report", description=__doc__.split("\n\n")[0]
@@ -596,6 +622,13 @@ def main(argv: list[str] | None = None) -> int:
         default=20,
         help="training and validation episodes for the tuned expert (default: 20)",
     )
+    for flag, default in (("--k-grid", K_GRID), ("--gain-grid", GAIN_GRID)):
+        ap.add_argument(
+            flag,
+            type=_grid,
+            default=tuple(default),
+            help=f"comma-separated values of the front's grid (default: {_grid_str(default)})",
+        )
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
     ap.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
     ap.add_argument("--replot", metavar="DIR", help="only redraw DIR/front.png from DIR/table.json")
@@ -624,6 +657,8 @@ def main(argv: list[str] | None = None) -> int:
             args.tune_episodes,
             args.baselines,
             args.model,
+            k_grid=args.k_grid,
+            gain_grid=args.gain_grid,
             config_name=args.config or "",
             seed=args.seed,
         )

@@ -1,4 +1,4 @@
-# written by training.train (seed 0, commit 644d708); reload with --config
+# written by training.train (seed 1, commit 78ef369); reload with --config
 algo: ppo
 bc_episodes: 0
 bc_epochs: 20
@@ -8,11 +8,12 @@ dagger_rounds: 0
 dagger_episodes: 16
 dagger_epochs: 8
 num_envs: 64
-timesteps: 20000000
+timesteps: 40000000
 eval_every: 2000000
-eval_episodes: 16
+eval_episodes: 64
 eval_stochastic: true
 time_limit_s: 840.0
+select: margin
 env:
   scenario: fixed
   randomize:
@@ -28,7 +29,7 @@ env:
     x0_log: 0.5
     own: 0.0
     nbr: 0.5
-    effort: 0.01
+    effort: 0.05
     collision: 10.0
     success: 2.0
     global_mix: 0.0
