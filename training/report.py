@@ -208,6 +208,18 @@ def _draw_experts(ax: Any, expert: dict[str, float], tuned: dict[str, Any]) -> N
     )
 
 
+#: one (colour, marker) per learned group: none is the expert's red, the tuned expert's orange
+#: or a grid marker (circle, square, triangle up), and no two groups share either
+LEARNED_STYLES = [
+    ("tab:blue", "D"),
+    ("tab:cyan", "v"),
+    ("tab:brown", "h"),
+    ("tab:pink", "p"),
+    ("tab:purple", "<"),
+    ("tab:gray", ">"),
+]
+
+
 def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
     """Each learned group: every seed that reached ε, and their mean ± std."""
     for gi, (name, rows) in enumerate(learned.items()):
@@ -217,15 +229,15 @@ def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
         ng = int(good.sum())
         if not good.any():
             continue
-        col = ["tab:purple", "tab:cyan", "tab:brown", "tab:pink"][gi % 4]
-        ax.plot(e[good], t[good], "d", ms=5, color=col, mec="k", mew=0.5, zorder=5, alpha=0.8,
+        col, mk = LEARNED_STYLES[gi % len(LEARNED_STYLES)]  # distinct colour and marker
+        ax.plot(e[good], t[good], mk, ms=5, color=col, mec="k", mew=0.5, zorder=5, alpha=0.8,
                 label=f"learned: {name}, each seed")  # fmt: skip
         ax.errorbar(
             e[good].mean(),
             t[good].mean(),
             xerr=e[good].std() if good.sum() > 1 else None,
             yerr=t[good].std() if good.sum() > 1 else None,
-            fmt="D",
+            fmt=mk,
             ms=9,
             color=col,
             mec="k",
