@@ -25,7 +25,7 @@ import numpy as np
 from setagg_env import metrics as mt
 from setagg_env.envs.batch import BatchCore, EnvConfig
 from setagg_env.formatting import fmt, json_clean
-from setagg_env.options import parse_options
+from setagg_env.options import merge_env, parse_options
 
 from .policies import (
     ExpertPolicy,
@@ -662,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
         env_options["scenario"] = args.scenario or env_options.get("scenario", "fixed")
         if args.randomize:
             env_options.setdefault("randomize", True)
-        env_options.update(parse_options(args.option))
+        env_options = merge_env(env_options, parse_options(args.option))
         make_core(env_options, 1)  # validate the options (action= included) up front
         evaluate(
             args.policy or ["expert", "zero", "random"],

@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-__all__ = ["load_yaml", "load_yaml_file", "merge", "parse_options", "parse_value"]
+__all__ = ["load_yaml", "load_yaml_file", "merge", "merge_env", "parse_options", "parse_value"]
 
 
 class _Loader(yaml.SafeLoader):
@@ -102,6 +102,24 @@ def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     for k, v in over.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
             out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+#: env options whose dict values merge key by key over a base (``--option reward.effort=0.05``
+#: changes one weight); every other option (``action``, ``randomize``, …) is replaced whole
+MERGED_ENV_OPTIONS = ("reward",)
+
+
+def merge_env(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """Env options ``over`` applied to a copy of ``base`` (a config's env section): ``reward``
+    merges weight by weight, any other option replaces the base's value whole (a user's
+    ``action`` or ``randomize`` is not mixed with the config's)."""
+    out = dict(base)
+    for k, v in over.items():
+        if k in MERGED_ENV_OPTIONS and isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = {**out[k], **v}
         else:
             out[k] = v
     return out

@@ -156,3 +156,21 @@ def test_select_by_margin_against_the_validation_front(tmp_path):
     assert all("margin" in r and r["margin"] != "" for r in rows)
     with pytest.raises(ValueError, match="select must be time or margin"):
         load_config(select="energy")
+
+
+def test_an_option_changes_one_reward_weight_and_replaces_action_and_randomize_whole():
+    """``--option reward.effort=0.05`` keeps the config's other weights; ``action`` and
+    ``randomize`` replace the config's whole (a user's action is never mixed with ours)."""
+    base = load_config()["env"]
+    cfg = load_config(
+        env={"reward": {"effort": 0.05}, "action": "torque", "randomize": {"q0_range": 3.0}}
+    )
+    assert cfg["env"]["reward"] == {**base["reward"], "effort": 0.05}
+    assert cfg["env"]["action"] == "torque" and cfg["env"]["randomize"] == {"q0_range": 3.0}
+    # the same rule from the command line (the parser builds the same override)
+    from setagg_env.options import merge_env, parse_options
+
+    over = parse_options(["reward.effort=0.05", "action.type=residual"])
+    env = merge_env(base, over)
+    assert env["reward"]["x0_log"] == base["reward"]["x0_log"] and env["reward"]["effort"] == 0.05
+    assert env["action"] == {"type": "residual"}

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from setagg_env.options import load_yaml_file, merge
+from setagg_env.options import load_yaml_file, merge, merge_env
 
 DEFAULT = Path(__file__).with_name("configs") / "default.yaml"
 
@@ -195,14 +195,13 @@ def load_config(path: str | Path | None = None, **overrides: Any) -> dict[str, A
 
 
 def _merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """Sections (``ppo``, ``env``, …) merge key by key; inside ``env``, ``randomize``,
-    ``reward`` and ``action`` are replaced whole (a user's ``action`` is not merged with ours)."""
+    """Sections (``ppo``, ``env``, …) merge key by key; inside ``env``, ``reward`` merges weight
+    by weight and every other option (``randomize``, ``action``, …) is replaced whole
+    (:func:`setagg_env.options.merge_env`)."""
     out = dict(base)
     for k, v in over.items():
         if k == "env" and isinstance(v, dict):
-            env = dict(out.get("env") or {})
-            env.update(v)
-            out["env"] = env
+            out["env"] = merge_env(dict(out.get("env") or {}), v)
         elif isinstance(v, dict) and isinstance(out.get(k), dict):
             out[k] = merge(out[k], v)
         else:

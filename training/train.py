@@ -25,7 +25,7 @@ from baselines.evaluate import SEED_SPLITS, make_policy, rank_key, run_episodes,
 from baselines.policies import ExpertPolicy, SB3Policy
 from setagg_env.envs.vec_env import SetAggVecEnv
 from setagg_env.formatting import fmt, json_clean
-from setagg_env.options import parse_options
+from setagg_env.options import merge_env, parse_options
 
 from .config import load_config, schema_defaults
 
@@ -431,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
             flags[key] = getattr(args, flag[2:].replace("-", "_"))
         over = {**sets, **{k: v for k, v in flags.items() if v is not None}}
         if env_over:
-            over["env"] = {**(sets.get("env") or {}), **env_over}
+            over["env"] = merge_env(sets.get("env") or {}, env_over)
         cfg = load_config(args.config, **over)
         train(
             cfg,
