@@ -428,9 +428,10 @@ def mean_target(per: list[dict[str, Any]], grid: list[dict[str, Any]]) -> dict[s
 def _target_lines(
     learned: dict[str, list[dict[str, Any]]],
     groups: dict[str, list[Path]],
-    grid: list[dict[str, Any]],
+    means: dict[str, dict[str, Any]],
 ) -> list[str]:
-    """The 20 % target table: one line per learned run, and a group's mean row."""
+    """The 20 % target table: one line per learned run, and the group's mean row (``means``,
+    groups of more than one run)."""
     lines = [
         "",
         "Target (every grid point with success ≥ the policy's is ≥ 1.2× slower to ε "
@@ -442,8 +443,8 @@ def _target_lines(
     ]
     for name, per in learned.items():
         rows = list(zip([r.name for r in groups[name]], per))
-        if len(per) > 1:
-            rows.append((f"mean of {len(per)} seeds", mean_target(per, grid)))
+        if name in means:
+            rows.append((f"mean of {len(per)} seeds", means[name]))
         for run_name, s in rows:
             f = s["target"]
             w = f["worst"]
@@ -497,13 +498,14 @@ def _table_md(
     groups: dict[str, list[Path]],
     tuned_line: str,
     grid: list[dict[str, Any]],
+    means: dict[str, dict[str, Any]],
 ) -> str:
     """``table.md``: the policy table, the target table, ``tuned_line`` and the analytic grid."""
     head = "| policy | " + " | ".join([c for _, c in COLUMNS] + ["clipped frac"]) + " |"
     sep = "|---" * (len(METRICS) + 1) + "|"
     lines = [f"{title}; commit {code_commit()}; config {config_name or '-'}", "", head, sep]
     lines += [_row_md(n, v) for n, v in rows.items()]
-    lines += _target_lines(learned, groups, grid)
+    lines += _target_lines(learned, groups, means)
     lines += ["", tuned_line]
     lines += _grid_lines(grid)
     return "\n".join(lines) + "\n"
@@ -536,10 +538,9 @@ def report(
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
     learned = _learned_groups(env_opts, groups, test, grid, which)
     rows.update({f"learned: {name}": per for name, per in learned.items()})
+    means = {n: mean_target(per, grid) for n, per in learned.items() if len(per) > 1}
     targets: dict[str, Any] = {name: [p["target"] for p in per] for name, per in learned.items()}
-    targets.update(
-        {f"{n} (mean)": mean_target(per, grid) for n, per in learned.items() if len(per) > 1}
-    )
+    targets.update({f"{n} (mean)": m for n, m in means.items()})
     title = (
         f"{sc.scenario.name} (randomized), {episodes} test episodes (seeds {test[0]}–{test[-1]}), "
         f"τ_max = {sc.tau_max:g} N·m, "
@@ -548,7 +549,7 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     _write_figures(out, env_opts, groups, sc, title, grid, expert, tuned, learned)
     tuned_line = _tuned_line(tuned, len(grid_train), len(train_seeds), len(val))
-    md = _table_md(title, config_name, rows, learned, groups, tuned_line, grid)
+    md = _table_md(title, config_name, rows, learned, groups, tuned_line, grid, means)
     (out / "table.md").write_text(md)
     res = {
         "title": title,
