@@ -1,8 +1,10 @@
 """Where one PPO update of the shipped config spends its time (cProfile of ``PPO.train``).
 
 ``python benchmarks/profile_update.py [--config CFG] [--threads N]``: fills the rollout buffer
-once, warms up with one update, then profiles one more and prints the shares of backward, the
-linear layers, tanh and the rollout buffer's sampling, and the top functions by own time.
+once, warms up with one update, then profiles one more and prints the shares of backward (the
+autograd engine's own time), the linear layers, tanh (``torch.tanh``'s forward, or the
+forward and backward of ``training.nets.Tanh``, the config's ``tanh``) and the rollout
+buffer's sampling, and the top functions by own time.
 """
 
 from __future__ import annotations
@@ -38,9 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     stats = pstats.Stats(prof)
     own: dict[str, float] = {}
     cum: dict[str, float] = {}
-    for (_, _, name), (_, _, tt, ct, _) in stats.stats.items():  # type: ignore[attr-defined]
+    ours = 0.0  # training.nets.Tanh's forward and backward (the config's "tanh")
+    for (file, _, name), (_, _, tt, ct, _) in stats.stats.items():  # type: ignore[attr-defined]
         own[name] = own.get(name, 0.0) + tt
         cum[name] = cum.get(name, 0.0) + ct
+        if file.replace("\\", "/").endswith("training/nets.py") and name in ("forward", "backward"):
+            ours += ct
 
     def total_of(table: dict[str, float], key: str) -> float:
         """Built-ins are named like ``<built-in method torch._C._nn.linear>``: match the tail."""
@@ -50,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     parts = {
         "backward": total_of(own, "run_backward"),
         "linear layers": total_of(own, "linear"),
-        "tanh": total_of(own, "tanh"),
+        "tanh": total_of(own, "tanh") + ours,
         "rollout buffer sampling": total_of(cum, "_get_samples"),
     }
     print(f"one PPO update ({args.threads} torch thread(s)): {total:.3f} s")

@@ -108,6 +108,7 @@ def test_gains_vec_env_at_zero_action_is_the_base_law():
         ({"residual": True}, "action: residual"),
         ({"algo": "dqn"}, "algo must be ppo or sac"),
         ({"ppo": {"net_arch": [64, "x"]}}, r"ppo.net_arch\[1\] must be an integer"),
+        ({"threads": 0}, "threads must be >= 1"),
     ],
 )
 def test_config_schema_refuses_naming_the_key(over, match):
@@ -174,3 +175,23 @@ def test_an_option_changes_one_reward_weight_and_replaces_action_and_randomize_w
     env = merge_env(base, over)
     assert env["reward"]["x0_log"] == base["reward"]["x0_log"] and env["reward"]["effort"] == 0.05
     assert env["action"] == {"type": "residual"}
+
+
+def test_tanh_activation_matches_torch_tanh_in_value_and_gradient():
+    """training.nets.Tanh (2σ(2x) − 1, the config's "tanh") against torch.tanh in float32,
+    saturated tails, NaN and the network that build_model makes."""
+    import torch
+
+    from training.nets import Tanh
+
+    x = torch.linspace(-30, 30, 200_001, requires_grad=True)
+    y = Tanh()(x)
+    (g,) = torch.autograd.grad(y.sum(), x)
+    ref = torch.tanh(x.detach())
+    assert (y.detach() - ref).abs().max() < 3e-7
+    assert (g - (1 - ref**2)).abs().max() < 5e-7
+    assert y[0] == -1 and y[-1] == 1 and g[0] == 0
+    assert torch.isnan(Tanh()(torch.tensor([float("nan")]))).all()
+    model = build_model(_cfg(), make_vec_env(_cfg(), 0), seed=0, tb=None)
+    acts = [m for m in model.policy.modules() if isinstance(m, (Tanh, torch.nn.Tanh))]
+    assert acts and all(isinstance(m, Tanh) for m in acts)

@@ -92,6 +92,8 @@ class TrainConfig:
     eval_episodes: int = 16
     eval_stochastic: bool = True
     time_limit_s: float | None = None
+    #: torch threads for the policy's forward passes and the PPO update (the env steps on its own)
+    threads: int = 1
     #: checkpoint selection on validation: ``time`` (success, then time to ε) or ``margin``
     #: (success, then the margin against the analytic front on the validation seeds)
     select: str = "time"
@@ -103,7 +105,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.algo not in ("ppo", "sac"):
             raise ValueError(f"algo must be ppo or sac, got {self.algo!r}")
-        for name in ("num_envs", "timesteps", "eval_every", "eval_episodes"):
+        for name in ("num_envs", "timesteps", "eval_every", "eval_episodes", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.select not in ("time", "margin"):

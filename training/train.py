@@ -62,8 +62,9 @@ def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
 
 def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     """A fresh SB3 PPO or SAC model with the config's hyperparameters."""
-    import torch as th
     from stable_baselines3 import PPO, SAC
+
+    from .nets import ACTIVATIONS
 
     algo = cfg["algo"]
     classes = {"ppo": PPO, "sac": SAC}
@@ -73,7 +74,7 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     net = p.pop("net_arch")
     lr = p.pop("learning_rate")
     sched = p.pop("lr_schedule", "linear")
-    act = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}[p.pop("activation", "tanh")]
+    act = ACTIVATIONS[p.pop("activation", "tanh")]
     pk: dict[str, Any] = {"net_arch": net, "activation_fn": act}
     if algo == "ppo":
         pk["log_std_init"] = p.pop("log_std_init", 0.0)
@@ -323,14 +324,13 @@ def train(
     seed: int = 0,
     resume: str | None = None,
     progress: bool = True,
-    threads: int = 1,
 ) -> Path:
     """Train, evaluate periodically; write ``model.zip`` (final) and ``best/`` (the model folder
     selected on validation: ``model.zip``, ``vecnormalize.pkl``, ``config.yaml``), ``eval.csv``
     and ``train_info.json``."""
     import torch as th
 
-    th.set_num_threads(threads)
+    th.set_num_threads(cfg["threads"])
     from baselines.evaluate import make_core
 
     make_core(cfg["env"], 1)  # validate the env options (action= included) before any work
@@ -380,6 +380,7 @@ CONFIG_FLAGS = (
     ("--eval-every", "eval_every", int, "agent-steps between validation evaluations"),
     ("--eval-episodes", "eval_episodes", int, "validation episodes per evaluation"),
     ("--time-limit", "time_limit_s", float, "seconds of training before a clean stop"),
+    ("--threads", "threads", int, "torch threads"),
 )
 
 
@@ -418,7 +419,6 @@ def main(argv: list[str] | None = None) -> int:
         help="training config key=value (dotted: ppo.learning_rate=1e-4), repeatable",
     )
     ap.add_argument("--resume", default=None, help="checkpoint .zip to continue training from")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
     ap.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = ap.parse_args(argv)
     try:
@@ -439,7 +439,6 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             resume=args.resume,
             progress=not args.no_progress,
-            threads=args.threads,
         )
     except ValueError as exc:
         print(f"error: {exc}")
