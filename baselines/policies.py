@@ -274,8 +274,7 @@ class SB3Policy(Policy):
         self.model = model
         self.deterministic = deterministic
         if normalizer is None and path is not None:
-            pkl = path.with_name("vecnormalize.pkl")
-            normalizer = pkl if pkl.is_file() else None
+            normalizer = normalizer_file(path)
         if isinstance(normalizer, str | Path):
             normalizer = load_normalizer(normalizer)
         self.normalizer = normalizer
@@ -315,6 +314,24 @@ def model_config(path: str | Path) -> dict[str, Any] | None:
         c = f.with_name(name)
         if c.is_file():
             return json.loads(c.read_text()) if name.endswith(".json") else load_yaml_file(c)
+    return None
+
+
+def normalizer_file(path: str | Path) -> Path | None:
+    """The ``vecnormalize.pkl`` beside a model (``None`` if there is none). A model whose saved
+    config says it was trained on normalized observations (``normalize.obs``) but has no such
+    file is refused: acting on raw observations would be silently wrong."""
+    f = model_file(path)
+    pkl = f.with_name("vecnormalize.pkl")
+    if pkl.is_file():
+        return pkl
+    cfg = model_config(f) or {}
+    if (cfg.get("normalize") or {}).get("obs"):
+        raise ValueError(
+            f"model {str(f)!r} was trained on normalized observations (normalize.obs in its "
+            "config) but has no vecnormalize.pkl beside it: use its model folder (best/, "
+            "checkpoints/model_<steps>_steps/) or pass the statistics as normalizer="
+        )
     return None
 
 

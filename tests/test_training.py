@@ -1,6 +1,7 @@
 """A tiny training run writes a model folder (model, normalization, config) that loads and
 evaluates; imitation lowers action error; the config schema coerces or refuses at load."""
 
+import csv
 import json
 
 import numpy as np
@@ -47,6 +48,35 @@ def test_tiny_training_run_writes_model_that_evaluates(tmp_path):
     # resume continues from the checkpoint
     cfg = _cfg(timesteps=3072)
     train(cfg, tmp_path / "resumed", seed=0, resume=str(path), progress=False)
+
+
+def test_every_validated_model_is_a_model_folder_that_evaluates_and_resumes(tmp_path):
+    """checkpoints/model_<steps>_steps/ holds model, statistics and config for each validation
+    row; a normalized model without its statistics is refused, not run on raw observations."""
+    import shutil
+
+    from baselines.policies import SB3Policy
+
+    out = tmp_path / "run"
+    train(_cfg(bc_episodes=0), out, seed=0, progress=False)
+    steps = [int(r["timesteps"]) for r in csv.DictReader(open(out / "eval.csv"))]
+    folders = sorted((out / "checkpoints").iterdir())
+    assert sorted(int(f.name.split("_")[1]) for f in folders) == sorted(steps)
+    last = out / "checkpoints" / f"model_{steps[-1]}_steps"
+    assert {p.name for p in last.iterdir()} == {"model.zip", "vecnormalize.pkl", "config.yaml"}
+    assert SB3Policy(str(last)).normalizer is not None
+    res = evaluate([str(last)], ENV, episodes=2, out=None, progress=False)
+    assert len(res) == 1
+    train(_cfg(bc_episodes=0, timesteps=3072), tmp_path / "resumed", seed=0, resume=str(last),
+          progress=False)  # fmt: skip
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    shutil.copy(last / "model.zip", bare / "model.zip")
+    shutil.copy(last / "config.yaml", bare / "config.yaml")
+    with pytest.raises(ValueError, match="normalized observations.*no vecnormalize.pkl"):
+        SB3Policy(str(bare))
+    with pytest.raises(ValueError, match="normalized observations.*no vecnormalize.pkl"):
+        train(_cfg(bc_episodes=0), tmp_path / "r2", seed=0, resume=str(bare), progress=False)
 
 
 def test_imitation_lowers_action_error_on_heldout_states():

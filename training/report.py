@@ -118,6 +118,7 @@ def learning_curves(
         else:
             merged.append(([name], d))
     groups = {" = ".join(names): groups[names[0]] for names, _ in merged}
+    drawn_vals: dict[str, list[float]] = {k: [float(expert[k])] for k in keys}
     for gi, (name, runs) in enumerate(groups.items()):
         curves = [_read_curve(r) for r in runs]
         L = min(len(c["timesteps"]) for c in curves)
@@ -131,6 +132,7 @@ def learning_curves(
                     mu, sd = np.nanmean(ys, 0), np.nanstd(ys, 0)
                 nseed = f"{len(runs)} seed{'s' * (len(runs) > 1)}"
                 ax.plot(x, mu, ls, ms=3, color=f"C{gi}", label=f"{name}, {lab} ({nseed})", zorder=3)
+                drawn_vals[key].extend(mu[np.isfinite(mu)].tolist())
                 if ls == "o-":
                     ax.fill_between(x, mu - sd, mu + sd, color=f"C{gi}", alpha=0.2)
     labels = ("success rate", "time to ε [s]", "energy Σ‖τ‖²dt [N²·m²·s]")
@@ -139,6 +141,11 @@ def learning_curves(
         ax.set_xlabel("agent-steps [millions]")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
+    for ax, key in zip(axes[1:], keys[1:]):  # a far expert line would flatten the curves
+        v = np.asarray(drawn_vals[key])
+        v = v[np.isfinite(v) & (v > 0)]
+        if v.size and v.max() > 4 * v.min():
+            ax.set_yscale("log")
     axes[0].set_ylim(-0.05, 1.05)
     axes[0].set_title("validation success")
     axes[1].set_title("validation time to ε (successful episodes)")

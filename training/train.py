@@ -102,22 +102,21 @@ def _normalizer(model: Any) -> Any:
     return e
 
 
-def save_model(model: Any, folder: Path, name: str, cfg: dict[str, Any]) -> Path:
-    """``folder/name.zip`` plus, for ``model``/``best_model``, ``vecnormalize.pkl`` (the
-    observation statistics at save time) and ``config.yaml`` beside it."""
+def save_model(model: Any, folder: Path, cfg: dict[str, Any]) -> Path:
+    """A model folder: ``folder/model.zip``, ``vecnormalize.pkl`` (the observation statistics at
+    save time, where the run normalizes) and ``config.yaml`` (the run's config)."""
     import yaml
 
     folder.mkdir(parents=True, exist_ok=True)
-    model.save(folder / f"{name}.zip")
+    model.save(folder / "model.zip")
     vn = _normalizer(model)
     if vn is not None:
-        pkl = "vecnormalize.pkl" if name == "model" else f"{name}.vecnormalize.pkl"
-        vn.save(str(folder / pkl))
+        vn.save(str(folder / "vecnormalize.pkl"))
     cfg = dict(cfg)
     seed = cfg.pop("seed", None)
     head = f"# written by training.train (seed {seed}, commit {_commit()}); reload with --config\n"
     (folder / "config.yaml").write_text(head + yaml.safe_dump(json_clean(cfg), sort_keys=False))
-    return folder / f"{name}.zip"
+    return folder / "model.zip"
 
 
 @functools.lru_cache(maxsize=1)
@@ -164,7 +163,9 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
     class EvalVsExpert(BaseCallback):
         """Periodic validation (deterministic and, optionally, stochastic) next to the expert;
         keeps the best deterministic model in ``best/``: by success, then time to ε, or (``select:
-        margin``) by success, then the margin against the analytic front on the same seeds."""
+        margin``) by success, then the margin against the analytic front on the same seeds. Each
+        validated model is also kept as a model folder ``checkpoints/model_<steps>_steps/``
+        (model, observation statistics, config: it evaluates and resumes like ``best/``)."""
 
         def _on_training_start(self) -> None:
             self.t0 = time.time()
@@ -207,9 +208,12 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
                 key = (s["success_rate"], row["margin"])
             else:
                 key = rank_key(s)
+            run_cfg = {**cfg, "seed": seed}
+            steps = int(self.num_timesteps)
+            save_model(self.model, out / "checkpoints" / f"model_{steps}_steps", run_cfg)
             if self.best is None or key > self.best:
                 self.best = key
-                save_model(self.model, out / "best", "model", {**cfg, "seed": seed})
+                save_model(self.model, out / "best", run_cfg)
             _write_eval_csv(out / "eval.csv", self.rows)
             print(_eval_line(row, self.num_timesteps, cfg["eval_stochastic"]), flush=True)
 
@@ -235,14 +239,21 @@ def _tensorboard_dir(out: Path) -> str | None:
 
 
 def _resume_model(resume: str, venv: Any) -> Any:
-    """The checkpoint ``resume`` on ``venv``, with the observation statistics saved beside it."""
-    from baselines.policies import load_sb3
+    """The checkpoint ``resume`` (a model folder or its ``.zip``) on ``venv``, with the
+    observation statistics saved beside it."""
+    from baselines.policies import load_sb3, normalizer_file
 
+    pkl = normalizer_file(resume)  # refuses a normalized model without its statistics
     model = load_sb3(resume)
     model.set_env(venv)
-    pkl = Path(resume).with_name("vecnormalize.pkl")
     vn = _normalizer(model)
-    if vn is not None and pkl.is_file():  # continue from the saved statistics
+    if vn is not None and pkl is None:
+        raise ValueError(
+            f"--resume {resume!r}: this config normalizes observations but no vecnormalize.pkl "
+            "is beside the checkpoint; resume from a model folder (runs/NAME/best or "
+            "runs/NAME/checkpoints/model_<steps>_steps)"
+        )
+    if vn is not None:  # continue from the saved statistics
         from baselines.policies import load_normalizer
 
         saved = load_normalizer(pkl)
@@ -302,22 +313,6 @@ def _warm_start(
     return info
 
 
-def _callbacks(cfg: dict[str, Any], out: Path, n_slots: int, seed: int) -> Any:
-    """Validation (with best-model selection) and periodic checkpoints in ``out/checkpoints``."""
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-
-    return CallbackList(
-        [
-            _callback(cfg, out, n_slots, seed),
-            CheckpointCallback(
-                save_freq=max(1, cfg["eval_every"] // n_slots),
-                save_path=str(out / "checkpoints"),
-                name_prefix="model",
-            ),
-        ]
-    )
-
-
 def train(
     cfg: dict[str, Any],
     out: Path,
@@ -351,12 +346,12 @@ def train(
     remaining = cfg["timesteps"] - (model.num_timesteps if resume else 0)
     model.learn(
         total_timesteps=max(remaining, 1),
-        callback=_callbacks(cfg, out, n_slots, seed),
+        callback=_callback(cfg, out, n_slots, seed),
         progress_bar=progress,
         reset_num_timesteps=not resume,
         tb_log_name=cfg["algo"],
     )
-    save_model(model, out, "model", {**cfg, "seed": seed})
+    save_model(model, out, {**cfg, "seed": seed})
     info["wall_s"] = time.time() - t_start
     info["timesteps"] = int(model.num_timesteps)
     (out / "train_info.json").write_text(json.dumps(info, indent=2))
@@ -418,7 +413,11 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="training config key=value (dotted: ppo.learning_rate=1e-4), repeatable",
     )
-    ap.add_argument("--resume", default=None, help="checkpoint .zip to continue training from")
+    ap.add_argument(
+        "--resume",
+        default=None,
+        help="model folder (e.g. runs/NAME/checkpoints/model_<steps>_steps) to continue from",
+    )
     ap.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = ap.parse_args(argv)
     try:
