@@ -91,6 +91,7 @@ def learning_curves(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     keys = ("success_rate", "time_to_eps_mean", "energy_mean")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
@@ -146,6 +147,9 @@ def learning_curves(
         v = v[np.isfinite(v) & (v > 0)]
         if v.size and v.max() > 4 * v.min():
             ax.set_yscale("log")
+            ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+            ax.yaxis.set_minor_formatter(NullFormatter())
     axes[0].set_ylim(-0.05, 1.05)
     axes[0].set_title("validation success")
     axes[1].set_title("validation time to ε (successful episodes)")
@@ -294,7 +298,7 @@ def front_figure(
     ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5)))
     lo, hi = ax.get_xlim()
     if np.floor(np.log10(lo)) == np.floor(np.log10(hi)):  # no power of ten inside: label 2, 3, 5
-        from matplotlib.ticker import FuncFormatter
+        from matplotlib.ticker import FuncFormatter, LogLocator
 
         ax.xaxis.set_minor_locator(LogLocator(subs=(1.5, 2, 3, 5, 7)))
         ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:.2g}".replace("e+0", "e")))
