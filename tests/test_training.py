@@ -225,3 +225,28 @@ def test_tanh_activation_matches_torch_tanh_in_value_and_gradient():
     model = build_model(_cfg(), make_vec_env(_cfg(), 0), seed=0, tb=None)
     acts = [m for m in model.policy.modules() if isinstance(m, (Tanh, torch.nn.Tanh))]
     assert acts and all(isinstance(m, Tanh) for m in acts)
+
+
+def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_selected(tmp_path):
+    """``training.report --checkpoints``: one row per eval.csv row, its validation margin copied
+    from eval.csv, the first best row marked as the run's best/; refused before any work for runs
+    without checkpoint folders."""
+    from training.report import report
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    run = tmp_path / "m"
+    train(_cfg(env=env, bc_episodes=0, timesteps=2048, select="margin"), run, progress=False)
+    kw = dict(episodes=2, tune_episodes=2, baselines=["expert"], k_grid=(1, 2), gain_grid=(1, 2))
+    res = report(ENV, {"g": [run]}, tmp_path / "rep", checkpoints=True, **kw)
+    evals = list(csv.DictReader(open(run / "eval.csv")))
+    ck = res["checkpoints"]
+    assert [r["steps"] for r in ck] == [int(r["timesteps"]) for r in evals]
+    assert [r["validation_margin"] for r in ck] == [float(r["margin"]) for r in evals]
+    keys = [(float(r["success_rate"]), float(r["margin"])) for r in evals]
+    assert ck[keys.index(max(keys))]["selected"]  # the first best row is best/ (equal weights
+    # at an earlier or later row, before the first update, are marked too)
+    assert (tmp_path / "rep" / "checkpoints.png").is_file()
+    bare = tmp_path / "bare"
+    (bare / "best").mkdir(parents=True)
+    with pytest.raises(ValueError, match="no run has checkpoints"):
+        report(ENV, {"g": [bare]}, tmp_path / "rep2", checkpoints=True, **kw)

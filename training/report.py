@@ -279,8 +279,14 @@ def front_figure(
     n_fail = sum(1 for r in grid if not np.isfinite(r["time_to_eps_mean"]))
     _draw_experts(ax, expert, tuned)
     _draw_learned(ax, learned)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    times = [r["time_to_eps_mean"] for r in grid] + [expert["time_to_eps_mean"]]
+    times += [s["time_to_eps_mean"] for per in learned.values() for s in per]
+    drawn = bool(np.isfinite(np.asarray(times, dtype=float)).any())
+    if drawn:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    else:  # nothing reached ε (e.g. episodes too short): nothing to place on log axes
+        ax.text(0.5, 0.5, "no policy reached ε", ha="center", transform=ax.transAxes)
     ax.set_xlabel("control energy Σ‖τ‖² dt of the applied torque [N²·m²·s]")
     ax.set_ylabel("time to ε [s] (successful episodes)")
     ax.grid(alpha=0.3, which="both")
@@ -290,6 +296,10 @@ def front_figure(
     if n_fail:
         ttl += f"; {n_fail} grid point{'s' * (n_fail > 1)} never reached ε (not drawn)"
     ax.set_title(ttl, fontsize=10)
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
+    if not drawn:
+        _save_figure(fig, path)
+        return
     from matplotlib.ticker import LogLocator, ScalarFormatter
 
     for axis in (ax.xaxis, ax.yaxis):
@@ -302,7 +312,6 @@ def front_figure(
 
         ax.xaxis.set_minor_locator(LogLocator(subs=(1.5, 2, 3, 5, 7)))
         ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:.2g}".replace("e+0", "e")))
-    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
     _save_figure(fig, path)
 
 
@@ -389,6 +398,70 @@ def _learned_groups(
             )
         learned[name] = per
     return learned
+
+
+def checkpoint_margins(
+    env_opts: dict[str, Any],
+    groups: dict[str, list[Path]],
+    test: list[int],
+    grid: list[dict[str, Any]],
+) -> list[dict[str, Any]]:
+    """Every validated checkpoint (``run/checkpoints/model_<steps>_steps/``) of every run on the
+    test seeds: its validation margin (``eval.csv``), its test margin against ``grid``, and
+    whether it is the run's selected ``best/`` — how well validation picks on the test seeds."""
+    import zipfile
+
+    out: list[dict[str, Any]] = []
+    for name, runs in groups.items():
+        for r in runs:
+            folders = sorted((Path(r) / "checkpoints").glob("model_*_steps"),
+                             key=lambda f: int(f.name.split("_")[1]))  # fmt: skip
+            if not folders:
+                continue
+            curve = _read_curve(Path(r))
+            val = dict(zip(curve["timesteps"].astype(int), curve.get("margin", [])))
+            best = zipfile.ZipFile(Path(r) / "best" / "model.zip").read("policy.pth")
+            for f in folders:
+                steps = int(f.name.split("_")[1])
+                s = run_episodes(make_policy(str(f), env_opts), test, env_opts).summary()
+                row = {"group": name, "run": Path(r).name, "steps": steps,
+                       "validation_margin": float(val.get(steps, np.nan)),
+                       "test_margin": beats_front(s, grid)["factor"],
+                       "selected": zipfile.ZipFile(f / "model.zip").read("policy.pth") == best,
+                       **{k: s[k] for k in ("success_rate", "time_to_eps_mean", "energy_mean")}}  # fmt: skip
+                out.append(row)
+                print(f"{name} {row['run']} {steps}: validation margin "
+                      f"{fmt(row['validation_margin'])}, test {fmt(row['test_margin'])}", flush=True)  # fmt: skip
+    return out
+
+
+def checkpoint_figure(rows: list[dict[str, Any]], title: str, path: Path) -> None:
+    """Validation (dashed) and test (solid) margin of every checkpoint against agent-steps, one
+    colour per run, the selected checkpoint ringed, the 1.2 target dotted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    runs = list(dict.fromkeys((r["group"], r["run"]) for r in rows))
+    for i, (g, run) in enumerate(runs):
+        rs = [r for r in rows if (r["group"], r["run"]) == (g, run)]
+        x = np.array([r["steps"] for r in rs]) / 1e6
+        ax.plot(x, [r["validation_margin"] for r in rs], "--", color=f"C{i}", lw=1)
+        ax.plot(x, [r["test_margin"] for r in rs], "o-", ms=3, color=f"C{i}",
+                label=f"{g}: {run} (test; dashed: validation)")  # fmt: skip
+        for r in rs:
+            if r["selected"]:
+                ax.plot(r["steps"] / 1e6, r["test_margin"], "o", ms=11, mfc="none", color=f"C{i}")
+    ax.axhline(1.2, color="k", ls=":", lw=1.2, label="target 1.2")
+    ax.plot([], [], "o", ms=11, mfc="none", color="k", label="selected (best/)")
+    ax.set_xlabel("agent-steps [millions]")
+    ax.set_ylabel("margin against the front")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title.replace(", τ_max", "\nτ_max"), fontsize=9)
+    _save_figure(fig, path)
 
 
 def _write_figures(
@@ -534,10 +607,20 @@ def report(
     gain_grid=GAIN_GRID,
     config_name: str = "",
     seed: int = 0,
+    checkpoints: bool = False,
 ) -> dict[str, Any]:
     """Every table and figure of one scenario into ``out``; returns the results dict.
-    ``seed``: offset into the test split (the same for every policy and grid point)."""
+    ``seed``: offset into the test split (the same for every policy and grid point);
+    ``checkpoints``: also every checkpoint of every run on the test seeds (``checkpoints.csv``,
+    ``checkpoints.png``)."""
     t0 = time.time()
+    if checkpoints and not any(
+        any((Path(r) / "checkpoints").glob("model_*_steps")) for rs in groups.values() for r in rs
+    ):
+        raise ValueError(
+            "--checkpoints: no run has checkpoints/model_<steps>_steps/ folders (runs trained "
+            "before checkpoints kept their statistics have only bare .zip files)"
+        )
     test = split_seeds("test", episodes, offset=seed)
     train_seeds = split_seeds("train", tune_episodes, offset=900_000)
     val = split_seeds("validation", tune_episodes, offset=900_000)
@@ -574,6 +657,14 @@ def report(
         "runs": {n: [str(r) for r in rs] for n, rs in groups.items()},
         "wall_s": time.time() - t0,
     }
+    if checkpoints:
+        ck = checkpoint_margins(env_opts, groups, test, grid)
+        with open(out / "checkpoints.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(ck[0]))
+            w.writeheader()
+            w.writerows(ck)
+        checkpoint_figure(ck, f"every checkpoint — {title}", out / "checkpoints.png")
+        res["checkpoints"] = ck
     (out / "table.json").write_text(json.dumps(json_clean(res), indent=2))
     print(md)
     print(f"report written to {out} in {time.time() - t0:.0f} s")
@@ -654,6 +745,11 @@ def main(argv: list[str] | None = None) -> int:
             help=f"comma-separated values of the front's grid (default: {_grid_str(default)})",
         )
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
+    ap.add_argument(
+        "--checkpoints",
+        action="store_true",
+        help="also every checkpoint of every run on the test seeds (checkpoints.csv, .png)",
+    )
     ap.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
     ap.add_argument("--replot", metavar="DIR", help="only redraw DIR/front.png from DIR/table.json")
     args = ap.parse_args(argv)
@@ -685,6 +781,7 @@ def main(argv: list[str] | None = None) -> int:
             gain_grid=args.gain_grid,
             config_name=args.config or "",
             seed=args.seed,
+            checkpoints=args.checkpoints,
         )
     except ValueError as exc:
         print(f"error: {exc}")
