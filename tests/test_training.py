@@ -11,7 +11,14 @@ from baselines.evaluate import evaluate, make_core, make_policy, split_seeds
 from baselines.policies import ExpertPolicy
 from training.config import load_config, schema_defaults
 from training.imitation import action_error, behaviour_clone, collect_demos
-from training.train import build_model, main, make_vec_env, train
+from training.train import (
+    build_model,
+    checkpoint_folder,
+    checkpoint_folders,
+    main,
+    make_vec_env,
+    train,
+)
 
 ENV = dict(scenario="fixed", randomize={"q0_range": 5.0}, max_cycles=40, action="torque")
 
@@ -60,9 +67,8 @@ def test_every_validated_model_is_a_model_folder_that_evaluates_and_resumes(tmp_
     out = tmp_path / "run"
     train(_cfg(bc_episodes=0), out, seed=0, progress=False)
     steps = [int(r["timesteps"]) for r in csv.DictReader(open(out / "eval.csv"))]
-    folders = sorted((out / "checkpoints").iterdir())
-    assert sorted(int(f.name.split("_")[1]) for f in folders) == sorted(steps)
-    last = out / "checkpoints" / f"model_{steps[-1]}_steps"
+    assert [st for st, _ in checkpoint_folders(out)] == steps
+    last = checkpoint_folder(out, steps[-1])
     assert {p.name for p in last.iterdir()} == {"model.zip", "vecnormalize.pkl", "config.yaml"}
     assert SB3Policy(str(last)).normalizer is not None
     res = evaluate([str(last)], ENV, episodes=2, out=None, progress=False)
@@ -243,8 +249,7 @@ def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_select
     assert [r["steps"] for r in ck] == [int(r["timesteps"]) for r in evals]
     assert [r["validation_margin"] for r in ck] == [float(r["margin"]) for r in evals]
     keys = [(float(r["success_rate"]), float(r["margin"])) for r in evals]
-    assert ck[keys.index(max(keys))]["selected"]  # the first best row is best/ (equal weights
-    # at an earlier or later row, before the first update, are marked too)
+    assert ck[keys.index(max(keys))]["selected"]  # the first best row is best/
     assert (tmp_path / "rep" / "checkpoints.png").is_file()
     bare = tmp_path / "bare"
     (bare / "best").mkdir(parents=True)

@@ -409,25 +409,22 @@ def checkpoint_margins(
     """Every validated checkpoint (``run/checkpoints/model_<steps>_steps/``) of every run on the
     test seeds: its validation margin (``eval.csv``), its test margin against ``grid``, and
     whether it is the run's selected ``best/`` — how well validation picks on the test seeds."""
-    import zipfile
+    import filecmp
+
+    from .train import checkpoint_folders
 
     out: list[dict[str, Any]] = []
     for name, runs in groups.items():
         for r in runs:
-            folders = sorted((Path(r) / "checkpoints").glob("model_*_steps"),
-                             key=lambda f: int(f.name.split("_")[1]))  # fmt: skip
-            if not folders:
-                continue
             curve = _read_curve(Path(r))
             val = dict(zip(curve["timesteps"].astype(int), curve.get("margin", [])))
-            best = zipfile.ZipFile(Path(r) / "best" / "model.zip").read("policy.pth")
-            for f in folders:
-                steps = int(f.name.split("_")[1])
+            best = Path(r) / "best" / "model.zip"  # a copy of the selected checkpoint's folder
+            for steps, f in checkpoint_folders(Path(r)):
                 s = run_episodes(make_policy(str(f), env_opts), test, env_opts).summary()
                 row = {"group": name, "run": Path(r).name, "steps": steps,
                        "validation_margin": float(val.get(steps, np.nan)),
                        "test_margin": beats_front(s, grid)["factor"],
-                       "selected": zipfile.ZipFile(f / "model.zip").read("policy.pth") == best,
+                       "selected": filecmp.cmp(f / "model.zip", best, shallow=False),
                        **{k: s[k] for k in ("success_rate", "time_to_eps_mean", "energy_mean")}}  # fmt: skip
                 out.append(row)
                 print(f"{name} {row['run']} {steps}: validation margin "
@@ -614,9 +611,9 @@ def report(
     ``checkpoints``: also every checkpoint of every run on the test seeds (``checkpoints.csv``,
     ``checkpoints.png``)."""
     t0 = time.time()
-    if checkpoints and not any(
-        any((Path(r) / "checkpoints").glob("model_*_steps")) for rs in groups.values() for r in rs
-    ):
+    from .train import checkpoint_folders
+
+    if checkpoints and not any(checkpoint_folders(Path(r)) for rs in groups.values() for r in rs):
         raise ValueError(
             "--checkpoints: no run has checkpoints/model_<steps>_steps/ folders (runs trained "
             "before checkpoints kept their statistics have only bare .zip files)"

@@ -17,6 +17,7 @@ import argparse
 import csv
 import functools
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -119,6 +120,17 @@ def save_model(model: Any, folder: Path, cfg: dict[str, Any]) -> Path:
     return folder / "model.zip"
 
 
+def checkpoint_folder(out: Path, steps: int) -> Path:
+    """The model folder of the checkpoint validated at ``steps`` agent-steps of run ``out``."""
+    return out / "checkpoints" / f"model_{steps}_steps"
+
+
+def checkpoint_folders(run: Path) -> list[tuple[int, Path]]:
+    """A run's checkpoint model folders as ``(steps, folder)``, in training order."""
+    found = [(int(f.name.split("_")[1]), f) for f in (run / "checkpoints").glob("model_*_steps")]
+    return sorted(f for f in found if f[1].is_dir())
+
+
 @functools.lru_cache(maxsize=1)
 def _commit() -> str:
     """HEAD when the run first saves (at its step-0 validation: the code it started from)."""
@@ -208,12 +220,11 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
                 key = (s["success_rate"], row["margin"])
             else:
                 key = rank_key(s)
-            run_cfg = {**cfg, "seed": seed}
-            steps = int(self.num_timesteps)
-            save_model(self.model, out / "checkpoints" / f"model_{steps}_steps", run_cfg)
+            ck = checkpoint_folder(out, int(self.num_timesteps))
+            save_model(self.model, ck, {**cfg, "seed": seed})
             if self.best is None or key > self.best:
                 self.best = key
-                save_model(self.model, out / "best", run_cfg)
+                shutil.copytree(ck, out / "best", dirs_exist_ok=True)
             _write_eval_csv(out / "eval.csv", self.rows)
             print(_eval_line(row, self.num_timesteps, cfg["eval_stochastic"]), flush=True)
 
