@@ -255,3 +255,23 @@ def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_select
     (bare / "best").mkdir(parents=True)
     with pytest.raises(ValueError, match="no run has checkpoints"):
         report(ENV, {"g": [bare]}, tmp_path / "rep2", checkpoints=True, **kw)
+
+
+def test_learning_curve_expert_line_is_the_runs_own_validation(tmp_path, monkeypatch):
+    """The curve's expert line is the expert on the runs' validation episodes (their env, e.g. 60 s
+    training episodes), not on the report's test env (e.g. 200 s)."""
+    import training.report as rep
+    from baselines.evaluate import run_episodes
+
+    run = tmp_path / "r"
+    train(_cfg(select="time", bc_episodes=0, timesteps=1024), run, progress=False)
+    seen = {}
+    monkeypatch.setattr(rep, "learning_curves", lambda g, expert, t, p: seen.update(expert))
+    report_env = {**ENV, "max_cycles": 80}
+    kw = dict(episodes=2, tune_episodes=2, baselines=["expert"], k_grid=(1,), gain_grid=(1,))
+    rep.report(report_env, {"g": [run]}, tmp_path / "rep", **kw)
+    seeds = split_seeds("validation", 2)
+    own = run_episodes(make_policy("expert", ENV), seeds, ENV).summary()
+    other = run_episodes(make_policy("expert", report_env), seeds, report_env).summary()
+    assert own["energy_mean"] != other["energy_mean"]  # the two envs tell the lines apart
+    assert seen["energy_mean"] == own["energy_mean"]

@@ -479,17 +479,22 @@ def _write_figures(
         n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
     }
     if curve_groups:
-        cfg0 = _run_config(next(iter(curve_groups.values()))[0])
+        # the expert line is the runs' own validation: their env (episode length, dt) and seeds
+        cfgs = {n: _run_config(rs[0]) for n, rs in curve_groups.items()}
+        cfg0 = next(iter(cfgs.values()))
+        v_env = cfg0.get("env", env_opts)
         v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
-        v_exp = run_episodes(make_policy("expert", env_opts), v_seeds, env_opts).summary()
-        counts = {
-            n: int(_run_config(rs[0]).get("eval_episodes", 16)) for n, rs in curve_groups.items()
-        }
+        v_exp = run_episodes(make_policy("expert", v_env), v_seeds, v_env).summary()
+        counts = {n: int(c.get("eval_episodes", 16)) for n, c in cfgs.items()}
         per = f"{len(v_seeds)} validation episodes per point"
-        if len(set(counts.values())) > 1:  # the expert line is on the first group's seeds
+        if len(set(counts.values())) > 1:
             per = "validation episodes per point: " + ", ".join(
                 f"{n} {c}" for n, c in counts.items()
             )
+        if len(set(counts.values())) > 1 or any(
+            c.get("env", env_opts) != v_env for c in cfgs.values()
+        ):
+            per += f"; expert line on {next(iter(cfgs))}'s validation episodes"
         learning_curves(
             curve_groups,
             v_exp,
