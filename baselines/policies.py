@@ -69,7 +69,9 @@ class ExpertPolicy(Policy):
     ``law=None`` takes the scenario's law; ``law`` may be a :class:`~setagg_env.model.control.Law`, a
     name (``"control1"``…; the scenario's own law keeps its gains) or a dict
     (``{"type": "control2", "k": 2}``); ``k`` overrides the law's damping and ``position_gain``
-    scales its set and consensus terms (the tuned expert's second gain).
+    scales its set and consensus terms (the tuned expert's second gain); ``schedule`` (a
+    :class:`~setagg_env.model.control.GainSchedule` or its dict) switches each agent to far gains
+    while its own error is above the threshold (spec ``expert:...,far_k=2,far_gain=1,threshold=1``).
 
     Actions follow the env's action map (``env.unwrapped.batch.action_map``, or ``action_map=``):
     in the torque space the **raw** proposal ``τ/τ_max``, unclipped (the env clips and flags it);
@@ -85,6 +87,7 @@ class ExpertPolicy(Policy):
         position_gain: float = 1.0,
         k: float | None = None,
         action_map: Any = None,
+        schedule: ctl.GainSchedule | dict | None = None,
     ) -> None:
         from dataclasses import replace
 
@@ -106,6 +109,9 @@ class ExpertPolicy(Policy):
         self.law = law
         self.position_gain = float(position_gain)
         positive("position_gain", self.position_gain)
+        if isinstance(schedule, dict):
+            schedule = ctl.GainSchedule(**schedule)
+        self.schedule = schedule
         self.layout = b.layout
         self.tau_max = b.tau_max
         self.model = b.model
@@ -120,13 +126,19 @@ class ExpertPolicy(Policy):
             )
 
     def label(self) -> str:
-        """``expert:law=control2,k=2,position_gain=4`` (the spec that rebuilds it)."""
-        return f"expert:law={self.law.name},k={self.law.k:g},position_gain={self.position_gain:g}"
+        """``expert:law=control2,k=2,position_gain=4`` (the spec that rebuilds it; a schedule
+        adds ``,far_k=..,far_gain=..,threshold=..``)."""
+        s = f"expert:law={self.law.name},k={self.law.k:g},position_gain={self.position_gain:g}"
+        if self.schedule is not None:
+            sc = self.schedule
+            s += f",far_k={sc.far_k:g},far_gain={sc.far_gain:g},threshold={sc.threshold:g}"
+        return s
 
     def _is_base_of(self, amap: Any) -> bool:
         law = getattr(amap, "law", None)
         return (
             law is not None
+            and self.schedule is None
             and type(law) is type(self.law)
             and {**law.to_dict(), "k": 0} == {**self.law.to_dict(), "k": 0}
             and amap.k == self.law.k
@@ -136,6 +148,7 @@ class ExpertPolicy(Policy):
     def tau_batch(self, obs: np.ndarray, law: ctl.Law | None = None, position_gain=None):
         """Torque ``(..., m)`` of the law (default this expert's) from observations ``(..., d)``;
         the position gain scales the offset and the neighbour weights (spec §4's terms)."""
+        own = law is None
         law = self.law if law is None else law
         g = self.position_gain if position_gain is None else position_gain
         f = self.layout.decode(obs)
@@ -143,6 +156,16 @@ class ExpertPolicy(Policy):
         if law.needs_model:
             model = self.model.from_params(f["params"])
             M, Cqd = model.M(f["q"]), model.Cqd(f["q"], f["qd"])
+        if own and self.schedule is not None:  # per-agent gains (GainSchedule)
+            on = f["nbr_mask"] & (f["nbr_weight"] > 0)
+            e = ctl.schedule_error(f["offset"], f["nbr_rel"], on)
+            k_i, g_i = self.schedule.gains(e, law.k, g)
+            w = np.where(on, f["nbr_weight"], 0.0)
+            avoid = None
+            if law.avoids_collisions:
+                avoid = ctl.avoidance(f["sensed_rel"], law.R, law.r, f["sensed_mask"])
+            dis = ctl.disagreement_local(f["nbr_rel"], w)
+            return law.from_terms_gains(k_i, g_i, f["qd"], f["offset"], dis, avoid, M, Cqd)
         w = np.where(f["nbr_mask"], f["nbr_weight"], 0.0) * g
         return law.local(
             f["qd"],
@@ -191,6 +214,8 @@ def parse_policy_spec(spec: str) -> tuple[str, dict[str, Any]]:
 
 
 EXPERT_KEYS = ("law", "k", "position_gain")
+#: the parameters of a :class:`~setagg_env.model.control.GainSchedule`, all three or none
+SCHEDULE_KEYS = ("far_k", "far_gain", "threshold")
 
 
 def expert_from_params(env: Any, params: dict[str, Any], action_map: Any = None) -> ExpertPolicy:
@@ -200,6 +225,12 @@ def expert_from_params(env: Any, params: dict[str, Any], action_map: Any = None)
     law = p.pop("law", None)
     k = p.pop("k", None)
     g = p.pop("position_gain", 1.0)
+    sched = {key: p.pop(key) for key in SCHEDULE_KEYS if key in p}
+    if sched and len(sched) < len(SCHEDULE_KEYS):
+        missing = [key for key in SCHEDULE_KEYS if key not in sched]
+        raise ValueError(
+            f"policy expert: a gain schedule needs all of {list(SCHEDULE_KEYS)}; add {missing}"
+        )
     for key, v in (("k", k), ("position_gain", g)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or v <= 0):
             raise ValueError(f"policy expert: {key} must be a positive number, got {v!r}")
@@ -211,11 +242,14 @@ def expert_from_params(env: Any, params: dict[str, Any], action_map: Any = None)
         if unknown:
             raise ValueError(
                 f"policy expert: unknown parameter(s) {unknown}; valid: "
-                f"{sorted(set(EXPERT_KEYS) | set(base) - {'type'})}"
+                f"{sorted(set(EXPERT_KEYS) | set(SCHEDULE_KEYS) | set(base) - {'type'})}"
             )
         law = {**base, **p}
     try:
-        return ExpertPolicy(env, law=law, k=k, position_gain=g, action_map=action_map)
+        schedule = ctl.GainSchedule(**sched) if sched else None
+        return ExpertPolicy(
+            env, law=law, k=k, position_gain=g, action_map=action_map, schedule=schedule
+        )
     except TypeError as exc:
         raise ValueError(f"policy expert: {exc}") from None
 

@@ -199,3 +199,79 @@ def test_expert_collision_settles_near_x0(scenario, dt, substeps, T, bound):
     last = infos[-1]
     assert _max(last, "dist_to_x0") < bound
     assert _max(last, "speed") < 0.3
+
+
+def _sched_env(**kw):
+    from baselines.evaluate import make_core
+
+    return make_core({"scenario": "switching", "randomize": {"q0_range": 10.0, "set_shift": 2.0},
+                      "dt": 0.1, "max_cycles": 60, **kw}, num_envs=4)  # fmt: skip
+
+
+def test_gain_schedule_limits_are_the_constant_laws_and_it_equals_the_gains_map():
+    """``GainSchedule``: a threshold no error reaches is the law's own gains, one every error
+    exceeds is the far gains (bit for bit); in between, the expert's torque from observations
+    equals the ``"gains"`` action map fed the schedule's per-agent gains (the full-state path)."""
+    from setagg_env.envs.actions import make_action_map
+    from setagg_env.model import control as ctl
+
+    b = _sched_env()
+    b.reset(seeds=[0, 1, 2, 3])
+    obs = b.observe()
+    law = ctl.ModelBased(k=3.0)
+
+    def tau(schedule=None, k=3.0, g=8.0):
+        return ExpertPolicy(
+            b, law=ctl.ModelBased(k=k), position_gain=g, schedule=schedule
+        ).tau_batch(obs)
+
+    assert np.array_equal(tau(ctl.GainSchedule(2.0, 1.0, 1e12)), tau())
+    np.testing.assert_allclose(
+        tau(ctl.GainSchedule(2.0, 1.0, 1e-12)), tau(k=2.0, g=1.0), rtol=1e-12, atol=1e-12
+    )
+    f = b.layout.decode(obs)
+    e = ctl.schedule_error(f["offset"], f["nbr_rel"], f["nbr_mask"] & (f["nbr_weight"] > 0))
+    sched = ctl.GainSchedule(2.0, 1.0, float(np.median(e)))  # both regimes present
+    assert 0 < (e > sched.threshold).mean() < 1
+    k_i, g_i = sched.gains(e, 3.0, 8.0)
+    amap = make_action_map(
+        {"type": "gains", "law": law.to_dict(), "k": 3.0, "position_gain": 8.0, "gain_range": 8.0}
+    )
+    a = np.concatenate(
+        [np.log(k_i / 3.0) / np.log(amap.k_range), np.log(g_i / 8.0) / np.log(amap.gain_range)], -1
+    )
+    ctx = b.action_context()
+    np.testing.assert_allclose(tau(sched), amap.torque(a, ctx), rtol=1e-5, atol=1e-4)  # float32 obs
+
+
+def test_gain_schedule_spec_refuses_partial_or_bad_parameters():
+    from baselines.evaluate import make_policy
+
+    env = {"scenario": "fixed", "randomize": {"q0_range": 5.0}}
+    p = make_policy("expert:law=control2,k=3,position_gain=8,far_k=2,far_gain=1,threshold=1", env)
+    assert p.label() == "expert:law=control2,k=3,position_gain=8,far_k=2,far_gain=1,threshold=1"
+    with pytest.raises(ValueError, match=r"needs all of .*add \['threshold'\]"):
+        make_policy("expert:law=control2,far_k=2,far_gain=1", env)
+    with pytest.raises(ValueError, match="far_gain must be > 0"):
+        make_policy("expert:law=control2,far_k=2,far_gain=-1,threshold=1", env)
+
+
+def test_gain_schedule_beats_both_its_constant_laws_on_seeded_episodes():
+    """On randomized ``fixed`` (16 validation seeds) the schedule far (k 2, gain 1) → near (k 3,
+    gain 8) reaches ε sooner than its far law and uses less energy than its near law, both with
+    success 1: the transient is cheap at low gains, the consensus tail fast at high gains."""
+    from baselines.evaluate import make_policy, run_episodes, split_seeds
+
+    env = {
+        "scenario": "fixed",
+        "randomize": {"q0_range": 10.0, "set_shift": 2.0},
+        "max_cycles": 800,
+    }
+    seeds = split_seeds("validation", 16)
+    s = {name: run_episodes(make_policy(spec, env), seeds, env).summary() for name, spec in {
+        "sched": "expert:law=control2,k=3,position_gain=8,far_k=2,far_gain=1,threshold=1",
+        "far": "expert:law=control2,k=2,position_gain=1",
+        "near": "expert:law=control2,k=3,position_gain=8"}.items()}  # fmt: skip
+    assert s["sched"]["success_rate"] == 1.0 and s["far"]["success_rate"] == 1.0
+    assert s["sched"]["time_to_eps_mean"] < 0.8 * s["far"]["time_to_eps_mean"]
+    assert s["sched"]["energy_mean"] < 0.5 * s["near"]["energy_mean"]

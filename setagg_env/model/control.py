@@ -286,6 +286,37 @@ class CollisionAvoiding(Law):
         return set_consensus_torque(k, qd, offset, disagree) - avoid
 
 
+@dataclass(frozen=True)
+class GainSchedule:
+    """A two-regime gain schedule for any law (not in the paper; ours): agent i uses the far
+    gains ``(far_k, far_gain)`` while its own error ``e_i = max(‖q_i − P_Xi(q_i)‖,
+    max_{j: a_ij > 0} ‖q_i − q_j‖)`` exceeds ``threshold``, and the law's own ``(k,
+    position_gain)`` once it is within. Decentralized: ``e_i`` is in agent i's observation.
+    Low far gains make the large transient cheap; high near gains make the consensus tail,
+    which sets the time to ε, fast."""
+
+    far_k: float
+    far_gain: float
+    threshold: float
+
+    def __post_init__(self) -> None:
+        for name in ("far_k", "far_gain", "threshold"):
+            positive(name, getattr(self, name))
+
+    def gains(self, error: np.ndarray, k: float, position_gain: float):
+        """``(k_i, g_i)``, each ``error.shape + (1,)``, from per-agent errors ``e_i``."""
+        far = (np.asarray(error) > self.threshold)[..., None]
+        return np.where(far, self.far_k, k), np.where(far, self.far_gain, position_gain)
+
+
+def schedule_error(offset: np.ndarray, rel_nbr: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """:class:`GainSchedule`'s ``e_i = max(‖offset_i‖, max over current neighbours ‖q_i − q_j‖)``
+    from one agent's slots: ``offset (..., m)``, ``rel_nbr (..., K, m)``, ``on (..., K)``."""
+    nbr = np.where(on, np.linalg.norm(rel_nbr, axis=-1), 0.0)
+    own = np.linalg.norm(offset, axis=-1)
+    return np.maximum(own, nbr.max(-1)) if nbr.shape[-1] else own
+
+
 LAWS: dict[str, type[Law]] = {
     "control1": SetAggregation,
     "control2": ModelBased,
@@ -337,6 +368,7 @@ def bound_b_star(rho: float, lambda2: float, V0: float) -> float:
 __all__ = [
     "LAWS",
     "CollisionAvoiding",
+    "GainSchedule",
     "Law",
     "ModelBased",
     "SetAggregation",
@@ -350,4 +382,5 @@ __all__ = [
     "law_from_dict",
     "lyapunov",
     "pair_offsets",
+    "schedule_error",
 ]
