@@ -138,28 +138,35 @@ class ExpertPolicy(Policy):
         law = getattr(amap, "law", None)
         return (
             law is not None
-            and self.schedule is None
+            and getattr(amap, "schedule", None) == self.schedule
             and type(law) is type(self.law)
             and {**law.to_dict(), "k": 0} == {**self.law.to_dict(), "k": 0}
             and amap.k == self.law.k
             and amap.position_gain == self.position_gain
         )
 
-    def tau_batch(self, obs: np.ndarray, law: ctl.Law | None = None, position_gain=None):
-        """Torque ``(..., m)`` of the law (default this expert's) from observations ``(..., d)``;
-        the position gain scales the offset and the neighbour weights (spec §4's terms)."""
-        own = law is None
-        law = self.law if law is None else law
+    def tau_batch(
+        self,
+        obs: np.ndarray,
+        law: ctl.Law | None = None,
+        position_gain: float | None = None,
+        schedule: ctl.GainSchedule | None = None,
+    ):
+        """Torque ``(..., m)`` of the law (default this expert's, with its gain and schedule)
+        from observations ``(..., d)``; the position gain scales the offset and the neighbour
+        weights (spec §4's terms)."""
+        if law is None:
+            law, schedule = self.law, self.schedule
         g = self.position_gain if position_gain is None else position_gain
         f = self.layout.decode(obs)
         M = Cqd = None
         if law.needs_model:
             model = self.model.from_params(f["params"])
             M, Cqd = model.M(f["q"]), model.Cqd(f["q"], f["qd"])
-        if own and self.schedule is not None:  # per-agent gains (GainSchedule)
+        if schedule is not None:  # per-agent gains (GainSchedule)
             on = f["nbr_mask"] & (f["nbr_weight"] > 0)
             e = ctl.schedule_error(f["offset"], f["nbr_rel"], on)
-            k_i, g_i = self.schedule.gains(e, law.k, g)
+            k_i, g_i = schedule.gains(e, law.k, g)
             w = np.where(on, f["nbr_weight"], 0.0)
             avoid = None
             if law.avoids_collisions:
@@ -185,11 +192,10 @@ class ExpertPolicy(Policy):
         tau = self.tau_batch(obs)
         if amap.is_torque:
             return (tau / self.tau_max).astype(np.float32)
-        base = self.tau_batch(obs, amap.law, amap.position_gain)  # residual on another law
-        if amap.law.k != amap.k:
-            from dataclasses import replace
+        from dataclasses import replace  # the residual's base law, at the map's gains
 
-            base = self.tau_batch(obs, replace(amap.law, k=amap.k), amap.position_gain)
+        base_law = amap.law if amap.law.k == amap.k else replace(amap.law, k=amap.k)
+        base = self.tau_batch(obs, base_law, amap.position_gain, amap.schedule)
         return ((tau - base) / (amap.scale * self.tau_max)).astype(np.float32)
 
 

@@ -242,6 +242,17 @@ def test_gain_schedule_limits_are_the_constant_laws_and_it_equals_the_gains_map(
     )
     ctx = b.action_context()
     np.testing.assert_allclose(tau(sched), amap.torque(a, ctx), rtol=1e-5, atol=1e-4)  # float32 obs
+    # a gains map around the scheduled law: a = 0 is that law, and the expert acts 0 in it
+    sd = {"far_k": 2.0, "far_gain": 1.0, "threshold": sched.threshold}
+    smap = make_action_map({**amap.describe(), "schedule": sd})
+    assert smap.describe()["schedule"] == sd
+    np.testing.assert_allclose(tau(sched), smap.torque(np.zeros_like(a), ctx), rtol=1e-5, atol=1e-4)
+    pol = ExpertPolicy(b, law=law, position_gain=8.0, schedule=sd, action_map=smap)
+    assert not pol.act_batch(obs).any()
+    with pytest.raises(ValueError, match="action.schedule must be a dict with exactly the keys"):
+        make_action_map({"type": "gains", "law": "control2", "schedule": {"far_k": 2.0}})
+    with pytest.raises(ValueError, match="schedule.threshold must be finite and > 0"):
+        make_action_map({"type": "gains", "law": "control2", "schedule": {**sd, "threshold": 0}})
 
 
 def test_gain_schedule_spec_refuses_partial_or_bad_parameters():

@@ -259,7 +259,8 @@ def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_select
 
 def test_learning_curve_expert_line_is_the_runs_own_validation(tmp_path, monkeypatch):
     """The curve's expert line is the expert on the runs' validation episodes (their env, e.g. 60 s
-    training episodes), not on the report's test env (e.g. 200 s)."""
+    training episodes), not on the report's test env (e.g. 200 s); a baseline given by an expert
+    spec with gains gets its own row and margin."""
     import training.report as rep
     from baselines.evaluate import run_episodes
 
@@ -268,8 +269,13 @@ def test_learning_curve_expert_line_is_the_runs_own_validation(tmp_path, monkeyp
     seen = {}
     monkeypatch.setattr(rep, "learning_curves", lambda g, expert, t, p: seen.update(expert))
     report_env = {**ENV, "max_cycles": 80}
-    kw = dict(episodes=2, tune_episodes=2, baselines=["expert"], k_grid=(1,), gain_grid=(1,))
-    rep.report(report_env, {"g": [run]}, tmp_path / "rep", **kw)
+    spec = "expert:law=control2,k=3,position_gain=8,far_k=2,far_gain=1,threshold=1"
+    kw = dict(episodes=2, tune_episodes=2, baselines=["expert", spec], k_grid=(1,), gain_grid=(1,))
+    res = rep.report(report_env, {"g": [run]}, tmp_path / "rep", **kw)
+    # an expert spec with gains is its own row (not the paper's expert's) with its own margin
+    assert res["rows"]["expert"][0] != res["rows"][spec][0]
+    assert {"beats", "factor", "worst"} <= set(res["targets"][spec])
+    assert f"| analytic: {spec[len('expert:') :]} |" in (tmp_path / "rep" / "table.md").read_text()
     seeds = split_seeds("validation", 2)
     own = run_episodes(make_policy("expert", ENV), seeds, ENV).summary()
     other = run_episodes(make_policy("expert", report_env), seeds, report_env).summary()

@@ -265,10 +265,12 @@ def front_figure(
     learned: dict[str, list[dict[str, float]]],
     title: str,
     path: Path,
+    analytic: dict[str, dict[str, float]] | None = None,
 ) -> None:
     """Time to ε against energy: every grid point (marker by law, colour by success), the
     front of the points with success ≥ the paper's expert's, the paper's and the tuned expert,
-    and each learned group (mean ± std over seeds)."""
+    each learned group (mean ± std over seeds) and the ``analytic`` baselines given by spec
+    (e.g. a gain schedule; black crosses)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -279,7 +281,12 @@ def front_figure(
     n_fail = sum(1 for r in grid if not np.isfinite(r["time_to_eps_mean"]))
     _draw_experts(ax, expert, tuned)
     _draw_learned(ax, learned)
+    analytic = analytic or {}
+    for i, (name, r) in enumerate(analytic.items()):
+        ax.plot(r["energy_mean"], r["time_to_eps_mean"], "X", ms=10, color="k", mec="w",
+                mew=0.8, zorder=6, alpha=1.0 - 0.25 * (i % 3), label=f"analytic: {name}")  # fmt: skip
     times = [r["time_to_eps_mean"] for r in grid] + [expert["time_to_eps_mean"]]
+    times += [r["time_to_eps_mean"] for r in analytic.values()]
     times += [s["time_to_eps_mean"] for per in learned.values() for s in per]
     drawn = bool(np.isfinite(np.asarray(times, dtype=float)).any())
     if drawn:
@@ -363,7 +370,9 @@ def _baseline_rows(
     rows: dict[str, list[dict[str, float]]] = {}
     for spec in baselines or ["expert", "zero", "random"]:
         pol = make_policy(spec, env_opts)
-        rows[pol.name] = [run_episodes(pol, test, env_opts).summary()]
+        # an expert with gains (or a schedule) is its own row, named by the spec that rebuilds it
+        name = pol.label() if pol.name == "expert" and spec != "expert" else pol.name
+        rows[name] = [run_episodes(pol, test, env_opts).summary()]
     expert = rows.get(
         "expert", [run_episodes(make_policy("expert", env_opts), test, env_opts).summary()]
     )[0]
@@ -471,10 +480,11 @@ def _write_figures(
     expert: dict[str, float],
     tuned: dict[str, Any],
     learned: dict[str, list[dict[str, Any]]],
+    analytic: dict[str, dict[str, Any]] | None = None,
 ) -> None:
     """``front.png`` and, for the groups whose runs all have ``eval.csv``, ``learning_curve.png``
     (with the expert on the validation seeds those runs used)."""
-    front_figure(grid, expert, tuned, learned, title, out / "front.png")
+    front_figure(grid, expert, tuned, learned, title, out / "front.png", analytic)
     curve_groups = {
         n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
     }
@@ -515,33 +525,37 @@ def _target_lines(
     learned: dict[str, list[dict[str, Any]]],
     groups: dict[str, list[Path]],
     means: dict[str, dict[str, Any]],
+    analytic: dict[str, dict[str, Any]] | None = None,
 ) -> list[str]:
     """The 20 % target table: one line per learned run, and the group's mean row (``means``,
-    groups of more than one run)."""
+    groups of more than one run); then the ``analytic`` baselines given by a spec (``expert:...``,
+    e.g. a gain schedule) against the same grid."""
     lines = [
         "",
         "Target (every grid point with success ≥ the policy's is ≥ 1.2× slower to ε "
         "or uses ≥ 1.2× its energy): margin = min over those points of "
         "max(time ratio, energy ratio); ≥ 1.2 meets it.",
         "",
-        "| learned | seed run | success | time to ε [s] | energy | margin | limiting grid point | meets |",
+        "| policy | seed run | success | time to ε [s] | energy | margin | limiting grid point | meets |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    entries = []
     for name, per in learned.items():
-        rows = list(zip([r.name for r in groups[name]], per))
+        entries += [(name, r.name, s) for r, s in zip(groups[name], per)]
         if name in means:
-            rows.append((f"mean of {len(per)} seeds", means[name]))
-        for run_name, s in rows:
-            f = s["target"]
-            w = f["worst"]
-            lim = "-"
-            if w:
-                lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
-            lines.append(
-                f"| {name} | {run_name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
-                f"{fmt(s['energy_mean'])} | {fmt(f['factor'], '.3f')} | {lim} | "
-                f"{'yes' if f['beats'] else 'no'} |"
-            )
+            entries.append((name, f"mean of {len(per)} seeds", means[name]))
+    entries += [(f"analytic: {n}", "- (not learned)", s) for n, s in (analytic or {}).items()]
+    for name, run_name, s in entries:
+        f = s["target"]
+        w = f["worst"]
+        lim = "-"
+        if w:
+            lim = f"{w['spec']} ({fmt(w['time_to_eps_mean'])} s, {fmt(w['energy_mean'])})"
+        lines.append(
+            f"| {name} | {run_name} | {fmt(s['success_rate'])} | {fmt(s['time_to_eps_mean'])} | "
+            f"{fmt(s['energy_mean'])} | {fmt(f['factor'], '.3f')} | {lim} | "
+            f"{'yes' if f['beats'] else 'no'} |"
+        )
     return lines
 
 
@@ -576,6 +590,11 @@ def _tuned_line(tuned: dict[str, Any], n_grid: int, n_train: int, n_val: int) ->
     )
 
 
+def _analytic_rows(rows: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """The baseline rows given by an expert spec with gains (``expert:law=...``), by their spec."""
+    return {n[len("expert:") :]: v[0] for n, v in rows.items() if n.startswith("expert:")}
+
+
 def _table_md(
     title: str,
     config_name: str,
@@ -591,7 +610,7 @@ def _table_md(
     sep = "|---" * (len(METRICS) + 1) + "|"
     lines = [f"{title}; commit {code_commit()}; config {config_name or '-'}", "", head, sep]
     lines += [_row_md(n, v) for n, v in rows.items()]
-    lines += _target_lines(learned, groups, means)
+    lines += _target_lines(learned, groups, means, _analytic_rows(rows))
     lines += ["", tuned_line]
     lines += _grid_lines(grid)
     return "\n".join(lines) + "\n"
@@ -632,18 +651,23 @@ def report(
     grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid)
     tuned["test"] = next(r for r in grid if r["spec"] == best["spec"])
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
+    for name, (summary,) in rows.items():  # analytic baselines by spec: their margin too
+        if name.startswith("expert:"):
+            summary["target"] = beats_front(summary, grid)
     learned = _learned_groups(env_opts, groups, test, grid, which)
     rows.update({f"learned: {name}": per for name, per in learned.items()})
     means = {n: mean_target(per, grid) for n, per in learned.items() if len(per) > 1}
     targets: dict[str, Any] = {name: [p["target"] for p in per] for name, per in learned.items()}
     targets.update({f"{n} (mean)": m for n, m in means.items()})
+    targets.update({n: v[0]["target"] for n, v in rows.items() if n.startswith("expert:")})
     title = (
         f"{sc.scenario.name} (randomized), {episodes} test episodes (seeds {test[0]}–{test[-1]}), "
         f"τ_max = {sc.tau_max:g} N·m, "
         f"dt = {sc.dt:g} s, ε = {sc.eps:g}"
     )
     out.mkdir(parents=True, exist_ok=True)
-    _write_figures(out, env_opts, groups, sc, title, grid, expert, tuned, learned)
+    analytic = _analytic_rows(rows)
+    _write_figures(out, env_opts, groups, sc, title, grid, expert, tuned, learned, analytic)
     tuned_line = _tuned_line(tuned, len(grid_train), len(train_seeds), len(val))
     md = _table_md(title, config_name, rows, learned, groups, tuned_line, grid, means)
     (out / "table.md").write_text(md)
@@ -686,7 +710,10 @@ def replot(folder: Path) -> None:
     rows = {k: [num(r) for r in v] for k, v in d["rows"].items()}
     tuned = {**d["tuned"], "test": num(d["tuned"]["test"])}
     learned = {k[len("learned: ") :]: v for k, v in rows.items() if k.startswith("learned: ")}
-    front_figure(grid, rows["expert"][0], tuned, learned, d["title"], folder / "front.png")
+    front_figure(
+        grid, rows["expert"][0], tuned, learned, d["title"], folder / "front.png",
+        _analytic_rows(rows),
+    )  # fmt: skip
 
 
 def _grid_str(values: Any) -> str:

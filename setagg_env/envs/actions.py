@@ -12,7 +12,7 @@ computed from agent i's observation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -61,18 +61,34 @@ class TorqueMap(ActionMap):
 
 
 class _LawMap(ActionMap):
-    """Shared by the maps built on an analytic law: the law's torque from a context."""
+    """Shared by the maps built on an analytic law: the law's torque from a context. With a
+    :class:`~setagg_env.model.control.GainSchedule` the base gains are per agent (far gains
+    while its own error exceeds the threshold), so ``a = 0`` is the scheduled law."""
 
     law: ctl.Law
+    schedule: ctl.GainSchedule | None = None
+
+    def base_gains(self, ctx: ActionContext) -> tuple[Any, Any]:
+        """``(k, g)``: the map's base gains, scalars, or ``(E, n, 1)`` under a schedule."""
+        if self.schedule is None:
+            return self.k, self.position_gain
+        # the error from the full state equals agent i's from its own slots (same function)
+        e = ctl.schedule_error(ctx.offset, ctl.pair_offsets(ctx.q), ctx.A > 0)
+        return self.schedule.gains(e, self.k, self.position_gain)
 
     def law_torque(self, ctx: ActionContext, k: Any = None, position_gain: Any = None):
         """The base law's torque ``(E, n, m)`` with gains ``k``, ``position_gain`` (scalars or
         ``(E, n, 1)``; default the map's base gains)."""
-        k = self.k if k is None else k
-        g = self.position_gain if position_gain is None else position_gain
+        if k is None or position_gain is None:
+            k0, g0 = self.base_gains(ctx)
+            k = k0 if k is None else k
+            position_gain = g0 if position_gain is None else position_gain
         # the law's terms (spec §4): each agent's use only its own and its neighbours' states
         terms = self.law.terms(ctx.q, ctx.qd, ctx.A, ctx.model)
-        return self.law.from_terms_gains(k, g, ctx.qd, ctx.offset, *terms)
+        return self.law.from_terms_gains(k, position_gain, ctx.qd, ctx.offset, *terms)
+
+    def _describe_schedule(self) -> dict[str, Any]:
+        return {} if self.schedule is None else {"schedule": asdict(self.schedule)}
 
 
 class GainsMap(_LawMap):
@@ -83,6 +99,7 @@ class GainsMap(_LawMap):
     ``τ_i = law(k_i, g_i)`` — for control1 ``−k_i q̇_i − g_i[(q_i − P_Xi(q_i)) + Σ_j a_ij (q_i − q_j)]``,
     for control2 ``C_i q̇_i − M_i[k_i q̇_i + g_i(…)]``, for control3 control1's minus its avoidance
     term. Action dimensions beyond the second (``m > 2``) are unused; with ``m = 1`` only ``k``.
+    With ``schedule`` the base gains ``k₀, g₀`` are the schedule's per agent.
     """
 
     name = "gains"
@@ -94,25 +111,26 @@ class GainsMap(_LawMap):
         position_gain: float = 1.0,
         k_range: float = 3.0,
         gain_range: float = 4.0,
+        schedule: ctl.GainSchedule | None = None,
     ) -> None:
         self.law = law
         self.k = float(law.k if k is None else k)
         self.position_gain = float(position_gain)
         self.k_range, self.gain_range = float(k_range), float(gain_range)
+        self.schedule = schedule
 
-    def gains(self, a: np.ndarray) -> tuple[np.ndarray, Any]:
-        """``(k, g)`` per agent, each ``(E, n, 1)``, from actions ``(E, n, m)`` (clipped to [-1, 1])."""
+    def gains(self, a: np.ndarray, k0: Any = None, g0: Any = None) -> tuple[np.ndarray, Any]:
+        """``(k, g)`` per agent, each ``(E, n, 1)``, from actions ``(E, n, m)`` (clipped to
+        [-1, 1]) around base gains ``k0``, ``g0`` (default the map's ``k``, ``position_gain``)."""
+        k0 = self.k if k0 is None else k0
+        g0 = self.position_gain if g0 is None else g0
         a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-        k = self.k * self.k_range ** a[..., 0:1]
-        g = (
-            self.position_gain * self.gain_range ** a[..., 1:2]
-            if a.shape[-1] > 1
-            else (self.position_gain)
-        )
+        k = k0 * self.k_range ** a[..., 0:1]
+        g = g0 * self.gain_range ** a[..., 1:2] if a.shape[-1] > 1 else g0
         return k, g
 
     def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
-        k, g = self.gains(a)
+        k, g = self.gains(a, *self.base_gains(ctx))
         return self.law_torque(ctx, k, g)
 
     def describe(self) -> dict[str, Any]:
@@ -123,6 +141,7 @@ class GainsMap(_LawMap):
             "position_gain": self.position_gain,
             "k_range": self.k_range,
             "gain_range": self.gain_range,
+            **self._describe_schedule(),
         }
 
 
@@ -138,11 +157,13 @@ class ResidualMap(_LawMap):
         k: float | None = None,
         position_gain: float = 1.0,
         scale: float = 1.0,
+        schedule: ctl.GainSchedule | None = None,
     ) -> None:
         self.law = law
         self.k = float(law.k if k is None else k)
         self.position_gain = float(position_gain)
         self.scale = float(scale)
+        self.schedule = schedule
 
     def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
         return self.law_torque(ctx) + (self.scale * ctx.tau_max) * np.asarray(a, dtype=np.float64)
@@ -154,15 +175,31 @@ class ResidualMap(_LawMap):
             "k": self.k,
             "position_gain": self.position_gain,
             "scale": self.scale,
+            **self._describe_schedule(),
         }
 
 
 ACTION_MAPS = {"torque": TorqueMap, "gains": GainsMap, "residual": ResidualMap}
 _KEYS = {
     "torque": {"type"},
-    "gains": {"type", "law", "k", "position_gain", "k_range", "gain_range"},
-    "residual": {"type", "law", "k", "position_gain", "scale"},
+    "gains": {"type", "law", "k", "position_gain", "k_range", "gain_range", "schedule"},
+    "residual": {"type", "law", "k", "position_gain", "scale", "schedule"},
 }
+_SCHEDULE_KEYS = {"far_k", "far_gain", "threshold"}
+
+
+def _schedule(spec: Any) -> ctl.GainSchedule | None:
+    """``action.schedule``: ``{far_k, far_gain, threshold}`` (all three), or None."""
+    if spec is None:
+        return None
+    if isinstance(spec, ctl.GainSchedule):
+        return spec
+    if not isinstance(spec, dict) or set(spec) != _SCHEDULE_KEYS:
+        raise ValueError(
+            f"action.schedule must be a dict with exactly the keys {sorted(_SCHEDULE_KEYS)}, "
+            f"got {spec!r}"
+        )
+    return ctl.GainSchedule(**{key: _number(f"schedule.{key}", v, 0.0) for key, v in spec.items()})
 
 
 def _base_law(spec: Any, scenario: Any) -> ctl.Law:
@@ -199,8 +236,9 @@ def _number(name: str, v: Any, lower: float, strict: bool = True) -> float:
 
 def make_action_map(spec: Any, scenario: Any = None) -> ActionMap:
     """The map for the ``action=`` option: a name (``"torque"``, ``"gains"``, ``"residual"``), a
-    ``{"type": name, ...}`` dict (``law``, ``k``, ``position_gain``; ``k_range``, ``gain_range``
-    for gains; ``scale`` for residual) or an :class:`ActionMap`. ``scenario`` gives the default
+    ``{"type": name, ...}`` dict (``law``, ``k``, ``position_gain``, ``schedule`` (a
+    :class:`~setagg_env.model.control.GainSchedule` dict: the base law's gains per agent);
+    ``k_range``, ``gain_range`` for gains; ``scale`` for residual) or an :class:`ActionMap`. ``scenario`` gives the default
     base law (its ``.law``)."""
     if isinstance(spec, ActionMap):
         return spec
@@ -222,7 +260,7 @@ def make_action_map(spec: Any, scenario: Any = None) -> ActionMap:
         )
     if kind == "torque":
         return TorqueMap()
-    kw: dict[str, float] = {}
+    kw: dict[str, Any] = {"schedule": _schedule(spec.get("schedule"))}
     if spec.get("k") is not None:
         kw["k"] = _number("k", spec["k"], 0.0)
     if "position_gain" in spec:

@@ -1,0 +1,14 @@
+# The default (randomized `fixed`), but the gains space is around the two-regime gain schedule
+# (control.GainSchedule, ours, not the paper's): each agent runs control2 at k = 2, position gain 1
+# while its own error max(|q_i - P_Xi(q_i)|, max_j |q_i - q_j| over current neighbours) exceeds 1,
+# and at k = 3, gain 8 within. That schedule alone beats the constant-gain front (README); the
+# policy scales the schedule's gains per agent (k = k_i·2^a0, g = g_i·2^a1), so a = 0 is it.
+env:
+  action:
+    type: gains
+    law: control2
+    k: 3.0
+    position_gain: 8.0
+    k_range: 2.0
+    gain_range: 2.0
+    schedule: {far_k: 2.0, far_gain: 1.0, threshold: 1.0}
