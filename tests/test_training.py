@@ -281,3 +281,23 @@ def test_learning_curve_expert_line_is_the_runs_own_validation(tmp_path, monkeyp
     other = run_episodes(make_policy("expert", report_env), seeds, report_env).summary()
     assert own["energy_mean"] != other["energy_mean"]  # the two envs tell the lines apart
     assert seen["energy_mean"] == own["energy_mean"]
+
+
+def test_gain_profile_of_an_untrained_model_around_a_schedule_is_the_schedule(tmp_path):
+    """A fresh model in the gains space around a GainSchedule acts ≈ 0, so its profile shows the
+    schedule: far gains (k 2, g 1) for errors above the threshold, near gains (k 3, g 8) below."""
+    from training.gain_profile import gain_profile
+
+    sched = {"far_k": 2.0, "far_gain": 1.0, "threshold": 1.0}
+    action = {"type": "gains", "law": "control2", "k": 3.0, "position_gain": 8.0, "schedule": sched}
+    env = {**ENV, "randomize": {"q0_range": 10.0}, "action": action}
+    run = tmp_path / "s"
+    train(_cfg(env=env, bc_episodes=0, timesteps=512, eval_every=10**6), run, progress=False)
+    rows = gain_profile(str(run / "best"), env, episodes=2)
+    far = [r for r in rows if r["lo"] >= 1.0]
+    near = [r for r in rows if r["hi"] <= 1.0]
+    assert far and near and abs(sum(r["share"] for r in rows) - 1) < 1e-9
+    for r, (k, g) in [(r, (2.0, 1.0)) for r in far] + [(r, (3.0, 8.0)) for r in near]:
+        assert r["k"] == pytest.approx(k, rel=0.05) and r["position_gain"] == pytest.approx(
+            g, rel=0.05
+        )

@@ -1,0 +1,94 @@
+"""What gains a policy in a ``"gains"`` action space applies, against each agent's own error.
+
+Rolls the policy out on seeded validation episodes and bins every agent-step by the agent's
+error ``e_i = max(‖q_i − P_Xi(q_i)‖, max over current neighbours ‖q_i − q_j‖)`` (the error of
+:class:`~setagg_env.model.control.GainSchedule`), printing the median damping ``k_i`` and
+position gain ``g_i`` per bin: a learned schedule shows gains that move with the error, a
+constant-gain law one row of the same numbers. Run::
+
+    python -m training.gain_profile --config training/configs/default.yaml \
+        --policy docs/results/models/fixed-gains --episodes 16
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from baselines.evaluate import make_core, make_policy, policy_env_options, split_seeds
+from setagg_env.model import control as ctl
+
+BINS = (0.0, 0.01, 0.05, 0.1, 0.3, 1.0, 3.0, 10.0, np.inf)
+
+
+def gain_profile(
+    spec: str, env_options: dict[str, Any], episodes: int = 16, steps: int | None = None
+) -> list[dict[str, float]]:
+    """Per error bin: ``{"lo", "hi", "share", "k", "position_gain"}`` (medians over the
+    agent-steps in the bin) of ``spec`` acting in its own gains space on ``episodes`` validation
+    seeds for ``steps`` control periods (default the episode)."""
+    pol = make_policy(spec, env_options)
+    opts = policy_env_options(pol, env_options)
+    seeds = split_seeds("validation", episodes)
+    b = make_core(opts, num_envs=len(seeds))
+    amap = b.pipeline.action_map
+    if amap.name != "gains":
+        raise ValueError(
+            f"policy {spec!r} acts in the {amap.name!r} space: a gain profile needs a 'gains' "
+            "space (a model trained with action: gains, or --option action=...)"
+        )
+    b.reset(seeds=seeds)
+    pol.reset(seeds[0])
+    obs = b.observe()
+    es, ks, gs = [], [], []
+    for _ in range(steps or b.max_cycles):
+        f = b.layout.decode(obs)
+        e = ctl.schedule_error(f["offset"], f["nbr_rel"], f["nbr_mask"] & (f["nbr_weight"] > 0))
+        a = pol.act_batch(obs)
+        k, g = amap.gains(a, *amap.base_gains(b.action_context()))
+        es.append(e.ravel())
+        ks.append(np.broadcast_to(k, e.shape + (1,)).ravel())
+        gs.append(np.broadcast_to(g, e.shape + (1,)).ravel())
+        obs, *_ = b.step(a)
+    e, k, g = np.concatenate(es), np.concatenate(ks), np.concatenate(gs)
+    rows = []
+    for lo, hi in zip(BINS[:-1], BINS[1:]):
+        m = (e >= lo) & (e < hi)
+        if m.any():
+            rows.append({"lo": lo, "hi": hi, "share": float(m.mean()),
+                         "k": float(np.median(k[m])), "position_gain": float(np.median(g[m]))})  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    from training.config import load_config
+
+    ap = argparse.ArgumentParser(
+        prog="python -m training.gain_profile", description=__doc__.split("\n\n")[0]
+    )
+    ap.add_argument("--config", default=None, help="training config whose env options to use")
+    ap.add_argument(
+        "--policy", required=True, action="append", help="policy spec or model folder (repeatable)"
+    )
+    ap.add_argument("--episodes", type=int, default=16, help="validation episodes (default: 16)")
+    ap.add_argument(
+        "--steps", type=int, default=None, help="control periods (default: the episode)"
+    )
+    args = ap.parse_args(argv)  # fmt: skip
+    env = load_config(args.config)["env"]
+    for spec in args.policy:
+        print(f"{spec} ({args.episodes} validation episodes)")
+        print("| error e_i | share of agent-steps | median k_i | median g_i |")
+        print("|---|---|---|---|")
+        for r in gain_profile(spec, env, args.episodes, args.steps):
+            print(
+                f"| [{r['lo']:g}, {r['hi']:g}) | {r['share']:.3f} | {r['k']:.2f} | {r['position_gain']:.2f} |"
+            )
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
