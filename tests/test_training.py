@@ -301,3 +301,13 @@ def test_gain_profile_of_an_untrained_model_around_a_schedule_is_the_schedule(tm
         assert r["k"] == pytest.approx(k, rel=0.05) and r["position_gain"] == pytest.approx(
             g, rel=0.05
         )
+
+
+def test_gain_profile_timeline_energy_share_rises_to_one_and_errors_close():
+    from training.gain_profile import timeline
+
+    env = {**ENV, "action": "torque", "max_cycles": 400}  # 20 s at dt 0.05
+    rows = timeline("expert:law=control2,k=2,position_gain=2", env, episodes=2, times=(1, 5, 20))
+    share = [r["energy_share"] for r in rows]
+    assert [r["t"] for r in rows] == [1, 5, 20] and share == sorted(share) and share[-1] == 1.0
+    assert rows[-1]["spread"] < 0.1 * rows[0]["spread"] and rows[-1]["dist_x0"] < rows[0]["dist_x0"]

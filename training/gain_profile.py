@@ -8,6 +8,9 @@ constant-gain law one row of the same numbers. Run::
 
     python -m training.gain_profile --config training/configs/default.yaml \
         --policy docs/results/models/fixed-gains --episodes 16
+
+``--timeline`` prints instead, for any policy, the share of its energy spent by t and the
+median largest distance to X₀ and pair spread at t.
 """
 
 from __future__ import annotations
@@ -62,6 +65,39 @@ def gain_profile(
     return rows
 
 
+def timeline(
+    spec: str, env_options: dict[str, Any], episodes: int = 16, times=(0.5, 1, 2, 5, 10, 20, 40)
+) -> list[dict[str, float]]:
+    """Where a policy (any: analytic laws in the torque space) spends its energy and when it
+    closes each error, on ``episodes`` validation seeds: per time ``t`` the share of the
+    episode's energy spent by ``t`` (mean over episodes), the median of the largest distance to
+    X₀ and of the largest pair spread."""
+    from setagg_env.model import metrics as mt
+
+    pol = make_policy(spec, env_options)
+    seeds = split_seeds("validation", episodes)
+    b = make_core(policy_env_options(pol, env_options), num_envs=len(seeds))
+    b.reset(seeds=seeds)
+    pol.reset(seeds[0])
+    obs = b.observe()
+    cum, d0, spread = [], [], []
+    energy = np.zeros(len(seeds))
+    for _ in range(b.max_cycles):
+        obs, _, _, _, info = b.step(pol.act_batch(obs))
+        energy = energy + (info["tau"] ** 2).sum((-1, -2)) * b.dt
+        cum.append(energy)
+        d0.append(info["dist_to_x0"].max(-1))
+        spread.append(mt.max_pair_distance(b.q))
+    total = np.maximum(cum[-1], 1e-300)
+    rows = []
+    for t in times:
+        i = int(round(t / b.dt)) - 1
+        if 0 <= i < len(cum):
+            rows.append({"t": float(t), "energy_share": float(np.mean(cum[i] / total)),
+                         "dist_x0": float(np.median(d0[i])), "spread": float(np.median(spread[i]))})  # fmt: skip
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     from training.config import load_config
 
@@ -76,8 +112,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--steps", type=int, default=None, help="control periods (default: the episode)"
     )
-    args = ap.parse_args(argv)  # fmt: skip
+    ap.add_argument(
+        "--timeline",
+        action="store_true",
+        help="instead: the energy share spent and the errors over time (any policy)",
+    )
+    args = ap.parse_args(argv)
     env = load_config(args.config)["env"]
+    if args.timeline:
+        for spec in args.policy:
+            print(f"{spec} ({args.episodes} validation episodes)")
+            print("| t [s] | energy spent by t | median max ‖q_i‖_X0 | median max pair spread |")
+            print("|---|---|---|---|")
+            for r in timeline(spec, env, args.episodes):
+                print(
+                    f"| {r['t']:g} | {r['energy_share']:.2f} | {r['dist_x0']:.3g} | "
+                    f"{r['spread']:.3g} |"
+                )
+            print()
+        return 0
     for spec in args.policy:
         print(f"{spec} ({args.episodes} validation episodes)")
         print("| error e_i | share of agent-steps | median k_i | median g_i |")
