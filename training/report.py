@@ -312,7 +312,7 @@ def front_figure(
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_formatter(ScalarFormatter())
         axis.set_minor_formatter(ScalarFormatter() if axis is ax.yaxis else plt.NullFormatter())
-    ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5)))
+    ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5, 7)))
     lo, hi = ax.get_xlim()
     if np.floor(np.log10(lo)) == np.floor(np.log10(hi)):  # no power of ten inside: label 2, 3, 5
         from matplotlib.ticker import FuncFormatter, LogLocator
@@ -501,8 +501,12 @@ def _write_figures(
             per = "validation episodes per point: " + ", ".join(
                 f"{n} {c}" for n, c in counts.items()
             )
+
+        def episodes(c: dict[str, Any]) -> dict[str, Any]:  # the expert ignores env.action
+            return {k: v for k, v in c.get("env", env_opts).items() if k != "action"}
+
         if len(set(counts.values())) > 1 or any(
-            c.get("env", env_opts) != v_env for c in cfgs.values()
+            episodes(c) != episodes(cfg0) for c in cfgs.values()
         ):
             per += f"; expert line on {next(iter(cfgs))}'s validation episodes"
         learning_curves(
