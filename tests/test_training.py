@@ -251,6 +251,12 @@ def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_select
     keys = [(float(r["success_rate"]), float(r["margin"])) for r in evals]
     assert ck[keys.index(max(keys))]["selected"]  # the first best row is best/
     assert (tmp_path / "rep" / "checkpoints.png").is_file()
+    from training.report import replot  # redraws both figures from table.json and the runs
+
+    for f in ("front.png", "learning_curve.png"):
+        (tmp_path / "rep" / f).unlink()
+    replot(tmp_path / "rep")
+    assert all((tmp_path / "rep" / f).is_file() for f in ("front.png", "learning_curve.png"))
     bare = tmp_path / "bare"
     (bare / "best").mkdir(parents=True)
     with pytest.raises(ValueError, match="no run has checkpoints"):

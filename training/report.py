@@ -72,11 +72,13 @@ def run_model(run: Path, which: str = "best") -> Path:
     return p
 
 
-def _save_figure(fig: Any, path: Path) -> None:
-    """Lay out, write ``path`` (120 dpi) and close ``fig``."""
+def _save_figure(
+    fig: Any, path: Path, rect: tuple[float, float, float, float] | None = None
+) -> None:
+    """Lay out (inside ``rect`` of the figure, if given), write ``path`` (120 dpi), close ``fig``."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    fig.tight_layout(rect=rect)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -147,16 +149,25 @@ def learning_curves(
         v = v[np.isfinite(v) & (v > 0)]
         if v.size and v.max() > 4 * v.min():
             ax.set_yscale("log")
-            ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            dense = v.max() < 10 * v.min()  # under a decade: label 1.5, 3 and 7 too
+            subs = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0) if dense else (1.0, 2.0, 5.0)
+            ax.yaxis.set_major_locator(LogLocator(subs=subs))
             ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
             ax.yaxis.set_minor_formatter(NullFormatter())
     axes[0].set_ylim(-0.05, 1.05)
     axes[0].set_title("validation success")
     axes[1].set_title("validation time to ε (successful episodes)")
     axes[2].set_title("validation energy of the applied torque")
-    axes[1].legend(fontsize=8)
+    # the legend below the panels: with many groups it would hide the curves
+    handles, labels = axes[1].get_legend_handles_labels()
+    ncol = 3
+    rows = -(-len(labels) // ncol)
+    h = fig.get_figheight()
+    fig.set_figheight(h + 0.22 * rows + 0.2)
+    frac = (0.22 * rows + 0.2) / fig.get_figheight()
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(title)
-    _save_figure(fig, path)
+    _save_figure(fig, path, rect=(0, frac, 1, 1))
 
 
 def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
@@ -482,9 +493,16 @@ def _write_figures(
     learned: dict[str, list[dict[str, Any]]],
     analytic: dict[str, dict[str, Any]] | None = None,
 ) -> None:
-    """``front.png`` and, for the groups whose runs all have ``eval.csv``, ``learning_curve.png``
-    (with the expert on the validation seeds those runs used)."""
+    """``front.png`` and :func:`_curve_figure`."""
     front_figure(grid, expert, tuned, learned, title, out / "front.png", analytic)
+    _curve_figure(out, env_opts, groups, sc.scenario.name)
+
+
+def _curve_figure(
+    out: Path, env_opts: dict[str, Any], groups: dict[str, list[Path]], scenario: str
+) -> None:
+    """``learning_curve.png`` for the groups whose runs all have ``eval.csv`` (with the expert on
+    the validation seeds and episodes those runs used)."""
     curve_groups = {
         n: rs for n, rs in groups.items() if all((r / "eval.csv").is_file() for r in rs)
     }
@@ -502,8 +520,10 @@ def _write_figures(
                 f"{n} {c}" for n, c in counts.items()
             )
 
-        def episodes(c: dict[str, Any]) -> dict[str, Any]:  # the expert ignores env.action
-            return {k: v for k, v in c.get("env", env_opts).items() if k != "action"}
+        def episodes(c: dict[str, Any]) -> dict[str, Any]:  # what the expert's metrics read
+            return {
+                k: v for k, v in c.get("env", env_opts).items() if k not in ("action", "reward")
+            }
 
         if len(set(counts.values())) > 1 or any(
             episodes(c) != episodes(cfg0) for c in cfgs.values()
@@ -512,7 +532,7 @@ def _write_figures(
         learning_curves(
             curve_groups,
             v_exp,
-            f"{sc.scenario.name}: validation during training ({per})",
+            f"{scenario}: validation during training ({per})",
             out / "learning_curve.png",
         )
 
@@ -702,7 +722,8 @@ def report(
 
 
 def replot(folder: Path) -> None:
-    """Redraw ``front.png`` from a report's ``table.json`` (no episodes are run)."""
+    """Redraw ``front.png`` from a report's ``table.json`` (no test episodes are run) and, where
+    its runs are still there, ``learning_curve.png`` from their ``eval.csv``."""
     import json as _json
 
     d = _json.loads((folder / "table.json").read_text())
@@ -718,6 +739,10 @@ def replot(folder: Path) -> None:
         grid, rows["expert"][0], tuned, learned, d["title"], folder / "front.png",
         _analytic_rows(rows),
     )  # fmt: skip
+    groups = {n: [Path(r) for r in rs] for n, rs in d.get("runs", {}).items()}
+    if groups and all((r / "eval.csv").is_file() for rs in groups.values() for r in rs):
+        env_opts = load_config(d["config"] or None)["env"]
+        _curve_figure(folder, env_opts, groups, d["title"].split(" ")[0])
 
 
 def _grid_str(values: Any) -> str:
@@ -784,7 +809,11 @@ def main(argv: list[str] | None = None) -> int:
         help="also every checkpoint of every run on the test seeds (checkpoints.csv, .png)",
     )
     ap.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
-    ap.add_argument("--replot", metavar="DIR", help="only redraw DIR/front.png from DIR/table.json")
+    ap.add_argument(
+        "--replot",
+        metavar="DIR",
+        help="only redraw DIR/front.png from DIR/table.json (and learning_curve.png from its runs)",
+    )
     args = ap.parse_args(argv)
     if args.replot:
         replot(Path(args.replot))
