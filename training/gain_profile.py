@@ -26,12 +26,18 @@ from setagg_env.model import control as ctl
 BINS = (0.0, 0.01, 0.05, 0.1, 0.3, 1.0, 3.0, 10.0, np.inf)
 
 
+def _check_episodes(episodes: int) -> None:
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+
+
 def gain_profile(
     spec: str, env_options: dict[str, Any], episodes: int = 16, steps: int | None = None
 ) -> list[dict[str, float]]:
     """Per error bin: ``{"lo", "hi", "share", "k", "position_gain"}`` (medians over the
     agent-steps in the bin) of ``spec`` acting in its own gains space on ``episodes`` validation
     seeds for ``steps`` control periods (default the episode)."""
+    _check_episodes(episodes)
     pol = make_policy(spec, env_options)
     opts = policy_env_options(pol, env_options)
     seeds = split_seeds("validation", episodes)
@@ -71,9 +77,10 @@ def timeline(
     """Where a policy (any: analytic laws in the torque space) spends its energy and when it
     closes each error, on ``episodes`` validation seeds: per time ``t`` the share of the
     episode's energy spent by ``t`` (mean over episodes), the median of the largest distance to
-    X₀ and of the largest pair spread."""
+    X₀ and of the largest pair spread (times beyond the episode are left out)."""
     from setagg_env.model import metrics as mt
 
+    _check_episodes(episodes)
     pol = make_policy(spec, env_options)
     seeds = split_seeds("validation", episodes)
     b = make_core(policy_env_options(pol, env_options), num_envs=len(seeds))

@@ -238,8 +238,8 @@ def make_action_map(spec: Any, scenario: Any = None) -> ActionMap:
     """The map for the ``action=`` option: a name (``"torque"``, ``"gains"``, ``"residual"``), a
     ``{"type": name, ...}`` dict (``law``, ``k``, ``position_gain``, ``schedule`` (a
     :class:`~setagg_env.model.control.GainSchedule` dict: the base law's gains per agent);
-    ``k_range``, ``gain_range`` for gains; ``scale`` for residual) or an :class:`ActionMap`. ``scenario`` gives the default
-    base law (its ``.law``)."""
+    ``k_range``, ``gain_range`` for gains; ``scale`` for residual) or an :class:`ActionMap`.
+    ``scenario`` gives the default base law (its ``.law``)."""
     if isinstance(spec, ActionMap):
         return spec
     if spec is None:
