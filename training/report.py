@@ -162,9 +162,9 @@ def learning_curves(
     handles, labels = axes[1].get_legend_handles_labels()
     ncol = 3
     rows = -(-len(labels) // ncol)
-    h = fig.get_figheight()
-    fig.set_figheight(h + 0.22 * rows + 0.2)
-    frac = (0.22 * rows + 0.2) / fig.get_figheight()
+    extra = 0.22 * rows + 0.2  # inches for the legend
+    fig.set_figheight(fig.get_figheight() + extra)
+    frac = extra / fig.get_figheight()
     fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(title)
     _save_figure(fig, path, rect=(0, frac, 1, 1))
@@ -675,22 +675,21 @@ def report(
     grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid)
     tuned["test"] = next(r for r in grid if r["spec"] == best["spec"])
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
-    for name, (summary,) in rows.items():  # analytic baselines by spec: their margin too
-        if name.startswith("expert:"):
-            summary["target"] = beats_front(summary, grid)
+    analytic = _analytic_rows(rows)  # baselines given by an expert spec: their margin too
+    for summary in analytic.values():
+        summary["target"] = beats_front(summary, grid)
     learned = _learned_groups(env_opts, groups, test, grid, which)
     rows.update({f"learned: {name}": per for name, per in learned.items()})
     means = {n: mean_target(per, grid) for n, per in learned.items() if len(per) > 1}
     targets: dict[str, Any] = {name: [p["target"] for p in per] for name, per in learned.items()}
     targets.update({f"{n} (mean)": m for n, m in means.items()})
-    targets.update({n: v[0]["target"] for n, v in rows.items() if n.startswith("expert:")})
+    targets.update({f"expert:{n}": v["target"] for n, v in analytic.items()})
     title = (
         f"{sc.scenario.name} (randomized), {episodes} test episodes (seeds {test[0]}–{test[-1]}), "
         f"τ_max = {sc.tau_max:g} N·m, "
         f"dt = {sc.dt:g} s, ε = {sc.eps:g}"
     )
     out.mkdir(parents=True, exist_ok=True)
-    analytic = _analytic_rows(rows)
     _write_figures(out, env_opts, groups, sc, title, grid, expert, tuned, learned, analytic)
     tuned_line = _tuned_line(tuned, len(grid_train), len(train_seeds), len(val))
     md = _table_md(title, config_name, rows, learned, groups, tuned_line, grid, means)
