@@ -153,8 +153,8 @@ class ExpertPolicy(Policy):
         schedule: ctl.GainSchedule | None = None,
     ):
         """Torque ``(..., m)`` of the law (default this expert's, with its gain and schedule)
-        from observations ``(..., d)``; the position gain scales the offset and the neighbour
-        weights (spec §4's terms)."""
+        from observations ``(..., d)``: :meth:`Law.local` at the law's ``k`` and the position
+        gain, or at the schedule's per-agent gains (the same arithmetic as the env's gains map)."""
         if law is None:
             law, schedule = self.law, self.schedule
         g = self.position_gain if position_gain is None else position_gain
@@ -163,26 +163,20 @@ class ExpertPolicy(Policy):
         if law.needs_model:
             model = self.model.from_params(f["params"])
             M, Cqd = model.M(f["q"]), model.Cqd(f["q"], f["qd"])
+        k, g_i = law.k, g
         if schedule is not None:  # per-agent gains (GainSchedule)
-            on = f["nbr_mask"] & (f["nbr_weight"] > 0)
-            e = ctl.schedule_error(f["offset"], f["nbr_rel"], on)
-            k_i, g_i = schedule.gains(e, law.k, g)
-            w = np.where(on, f["nbr_weight"], 0.0)
-            avoid = None
-            if law.avoids_collisions:
-                avoid = ctl.avoidance(f["sensed_rel"], law.R, law.r, f["sensed_mask"])
-            dis = ctl.disagreement_local(f["nbr_rel"], w)
-            return law.from_terms_gains(k_i, g_i, f["qd"], f["offset"], dis, avoid, M, Cqd)
-        w = np.where(f["nbr_mask"], f["nbr_weight"], 0.0) * g
+            k, g_i = schedule.gains(self.layout.schedule_error(f), law.k, g)
         return law.local(
             f["qd"],
-            g * f["offset"],
+            f["offset"],
             f["nbr_rel"],
-            w,
+            np.where(f["nbr_mask"], f["nbr_weight"], 0.0),
             f["sensed_rel"],
             f["sensed_mask"],
             M=M,
             Cqd=Cqd,
+            k=k,
+            position_gain=g_i,
         )
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:

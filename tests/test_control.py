@@ -74,8 +74,18 @@ def test_local_form_equals_full_state(law):
     w = np.broadcast_to(A, rel.shape[:-1])
     s = np.einsum("...m,...m->...", rel, rel)
     mask = (s < 4.0) & ~np.eye(n, dtype=bool)
-    loc = law.local(qd, off, rel, w, rel, mask, M=model.M(q), Cqd=model.Cqd(q, qd))
+    M, Cqd = model.M(q), model.Cqd(q, qd)
+    loc = law.local(qd, off, rel, w, rel, mask, M=M, Cqd=Cqd)
     assert np.allclose(loc, full)
+    # per-agent gains (a GainSchedule's): each agent's torque is the law at its own gains
+    rng = np.random.default_rng(0)
+    k_i, g_i = rng.uniform(0.5, 4.0, (2,) + q.shape[:-1] + (1,))
+    loc = law.local(qd, off, rel, w, rel, mask, M=M, Cqd=Cqd, k=k_i, position_gain=g_i)
+    terms = law.terms(q, qd, A, model)
+    for i in np.ndindex(q.shape[:-1]):
+        one = law.from_terms_gains(k_i[i].item(), g_i[i].item(), qd, off, *terms)
+        assert np.allclose(loc[i], one[i])
+    assert not np.allclose(loc, full)
 
 
 def test_control2_cancels_dynamics():

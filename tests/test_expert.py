@@ -230,7 +230,7 @@ def test_gain_schedule_limits_are_the_constant_laws_and_it_equals_the_gains_map(
         tau(ctl.GainSchedule(2.0, 1.0, 1e-12)), tau(k=2.0, g=1.0), rtol=1e-12, atol=1e-12
     )
     f = b.layout.decode(obs)
-    e = ctl.schedule_error(f["offset"], f["nbr_rel"], f["nbr_mask"] & (f["nbr_weight"] > 0))
+    e = b.layout.schedule_error(f)
     sched = ctl.GainSchedule(2.0, 1.0, float(np.median(e)))  # both regimes present
     assert 0 < (e > sched.threshold).mean() < 1
     k_i, g_i = sched.gains(e, 3.0, 8.0)

@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from baselines.evaluate import make_core, make_policy, policy_env_options, split_seeds
-from setagg_env.model import control as ctl
 
 BINS = (0.0, 0.01, 0.05, 0.1, 0.3, 1.0, 3.0, 10.0, np.inf)
 
@@ -54,7 +53,7 @@ def gain_profile(
     es, ks, gs = [], [], []
     for _ in range(steps or b.max_cycles):
         f = b.layout.decode(obs)
-        e = ctl.schedule_error(f["offset"], f["nbr_rel"], f["nbr_mask"] & (f["nbr_weight"] > 0))
+        e = b.layout.schedule_error(f)
         a = pol.act_batch(obs)
         k, g = amap.gains(a, *amap.base_gains(b.action_context()))
         es.append(e.ravel())

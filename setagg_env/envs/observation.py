@@ -92,6 +92,13 @@ class ObsLayout:
             "params": o[..., sl["params"]],
         }
 
+    @staticmethod
+    def schedule_error(f: dict[str, np.ndarray]) -> np.ndarray:
+        """:func:`~setagg_env.model.control.schedule_error` from decoded fields (:meth:`decode`):
+        the neighbour slots that are filled and weighted count."""
+        on = f["nbr_mask"] & (f["nbr_weight"] > 0)
+        return ctl.schedule_error(f["offset"], f["nbr_rel"], on)
+
     def table(self) -> list[tuple[str, int]]:
         return [
             ("q", self.m),

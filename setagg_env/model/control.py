@@ -184,13 +184,19 @@ class Law:
         sensed_mask: np.ndarray | None = None,
         M: np.ndarray | None = None,
         Cqd: np.ndarray | None = None,
+        k: Any = None,
+        position_gain: Any = 1.0,
     ) -> np.ndarray:
         """``τ_i`` from agent i's own data only (spec §6): ``qd, offset (..., m)``, neighbour slots
-        ``rel_nbr (..., K, m)``, ``w_nbr (..., K)``, sensed slots ``rel_sensed (..., S, m)``."""
+        ``rel_nbr (..., K, m)``, ``w_nbr (..., K)``, sensed slots ``rel_sensed (..., S, m)``;
+        ``k`` (default the law's) and ``position_gain`` as in :meth:`from_terms_gains` (scalars
+        or per-agent ``(..., 1)``, e.g. a :class:`GainSchedule`'s)."""
         avoid = None
         if self.avoids_collisions:
             avoid = avoidance(rel_sensed, self.R, self.r, sensed_mask)  # type: ignore[attr-defined]
-        return self.from_terms(qd, offset, disagreement_local(rel_nbr, w_nbr), avoid, M, Cqd)
+        dis = disagreement_local(rel_nbr, w_nbr)
+        k = self.k if k is None else k
+        return self.from_terms_gains(k, position_gain, qd, offset, dis, avoid, M, Cqd)
 
     def avoid_full(self, q: np.ndarray) -> np.ndarray:
         return avoidance_full(q, self.R, self.r)  # type: ignore[attr-defined]
