@@ -284,13 +284,24 @@ class RandomPolicy(Policy):
         return self.rng.uniform(-1, 1, np.shape(obs)[:-1] + (self.m,)).astype(np.float32)
 
 
+def log_features(obs: np.ndarray, scale: float | None) -> np.ndarray:
+    """``obs (..., d)`` with ``sign(x)·log1p(|x|/scale)`` of every entry appended ``(..., 2d)``
+    (the training config's ``normalize.log_features``); ``scale=None``: ``obs`` unchanged."""
+    if scale is None:
+        return obs
+    o = np.asarray(obs, dtype=np.float32)
+    return np.concatenate([o, np.sign(o) * np.log1p(np.abs(o) / np.float32(scale))], axis=-1)
+
+
 class SB3Policy(Policy):
     """A stable-baselines3 model acting (deterministically by default: the mean action, i.e. the
     expected gains in a ``"gains"`` space) on each agent's row. ``model`` is a model object, a
     ``.zip`` or a model folder (``model.zip`` or ``best_model.zip``, ``vecnormalize.pkl``,
     ``config.yaml``); ``normalizer`` (a ``VecNormalize`` or its path; default the
-    ``vecnormalize.pkl`` beside the model) normalizes the observations as in training. Its
-    actions mean what the env's action map (the model's training ``env.action``) says."""
+    ``vecnormalize.pkl`` beside the model) normalizes the observations as in training, after
+    :func:`log_features` at ``log_features`` (default the saved config's
+    ``normalize.log_features``). Its actions mean what the env's action map (the model's
+    training ``env.action``) says."""
 
     name = "sb3"
 
@@ -300,11 +311,17 @@ class SB3Policy(Policy):
         env: Any = None,
         deterministic: bool = True,
         normalizer: Any = None,
+        log_features: float | None = None,
     ) -> None:
         path = None
         if isinstance(model, str | Path):
             path = model_file(model)
             model = load_sb3(str(path))
+            if log_features is None:
+                log_features = ((model_config(path) or {}).get("normalize") or {}).get(
+                    "log_features"
+                )
+        self.log_features = log_features
         self.model = model
         self.deterministic = deterministic
         if normalizer is None and path is not None:
@@ -315,7 +332,7 @@ class SB3Policy(Policy):
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
-        flat = o.reshape(-1, o.shape[-1])
+        flat = log_features(o.reshape(-1, o.shape[-1]), self.log_features)
         if self.normalizer is not None:
             flat = self.normalizer.normalize_obs(flat).astype(np.float32)
         a, _ = self.model.predict(flat, deterministic=self.deterministic)
@@ -403,6 +420,7 @@ __all__ = [
     "action_map_of",
     "expert_from_params",
     "load_normalizer",
+    "log_features",
     "load_sb3",
     "model_config",
     "model_file",

@@ -118,6 +118,35 @@ def test_gains_model_folder_loads_with_its_normalization(tmp_path):
     assert set(res) == {"expert", "g/best"}
 
 
+def test_log_features_model_folder_acts_on_the_features_it_was_trained_on(tmp_path):
+    """normalize.log_features: the training VecEnv's observations are the env's with
+    sign(x)·log1p(|x|/scale) appended; the saved folder's SB3Policy applies the same features
+    before the statistics, so evaluate acts as in training."""
+    from baselines.policies import log_features
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    cfg = _cfg(env=env, bc_episodes=0, timesteps=1024)
+    cfg["normalize"] = {**cfg["normalize"], "log_features": 0.01}
+    d = make_core(ENV, 1).layout.size
+    plain = make_vec_env({**cfg, "normalize": {"obs": False}}, 0, normalize=False).reset()
+    feats = make_vec_env(cfg, 0, normalize=False).reset()
+    assert feats.shape == (plain.shape[0], 2 * d)
+    np.testing.assert_array_equal(feats[:, :d], plain)
+    x = np.array([-10.0, -0.01, 0.0, 0.01, 10.0], np.float32)
+    np.testing.assert_allclose(log_features(x, 0.01)[5:], np.sign(x) * np.log1p(np.abs(x) / 0.01))
+    out = tmp_path / "lf"
+    train(cfg, out, seed=0, progress=False)
+    pol = make_policy(str(out / "best"), ENV)
+    assert pol.log_features == 0.01 and pol.normalizer.obs_rms.mean.shape == (2 * d,)
+    o = np.linspace(-3, 3, 3 * d, dtype=np.float32).reshape(3, d)
+    want = pol.model.predict(
+        pol.normalizer.normalize_obs(log_features(o, 0.01)), deterministic=True
+    )[0]
+    np.testing.assert_allclose(pol.act_batch(o), np.clip(want, -1, 1))
+    res = evaluate([str(out / "best")], ENV, episodes=2, out=None, progress=False)
+    assert np.isfinite(res["lf/best"]["final_dist_mean"])
+
+
 def test_gains_vec_env_at_zero_action_is_the_base_law():
     """The training VecEnv in the gains space, fed zeros, steps exactly as the torque VecEnv fed
     the base law's raw proposal (the env clips it)."""
@@ -145,6 +174,8 @@ def test_gains_vec_env_at_zero_action_is_the_base_law():
         ({"algo": "dqn"}, "algo must be ppo or sac"),
         ({"ppo": {"net_arch": [64, "x"]}}, r"ppo.net_arch\[1\] must be an integer"),
         ({"threads": 0}, "threads must be >= 1"),
+        ({"normalize": {"log_features": 0}}, "log_features must be a positive scale"),
+        ({"normalize": {"log_features": 0.01}, "bc_episodes": 4}, "log_features is built for PPO"),
     ],
 )
 def test_config_schema_refuses_naming_the_key(over, match):

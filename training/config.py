@@ -72,6 +72,16 @@ class NormalizeConfig:
     obs: bool = True
     reward: bool = False
     clip_obs: float = 10.0
+    #: append ``sign(x)·log1p(|x|/log_features)`` of every observation entry before the
+    #: statistics (``baselines.policies.log_features``): resolution across the decades of the
+    #: errors; ``None`` (default): the observation as the env gives it
+    log_features: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.log_features is not None and not self.log_features > 0:
+            raise ValueError(
+                f"log_features must be a positive scale (e.g. 0.01) or null, got {self.log_features}"
+            )
 
 
 @dataclass
@@ -108,6 +118,11 @@ class TrainConfig:
         for name in ("num_envs", "timesteps", "eval_every", "eval_episodes", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.normalize.log_features is not None and (self.algo != "ppo" or self.bc_episodes):
+            raise ValueError(
+                "normalize.log_features is built for PPO without imitation (algo: ppo, "
+                "bc_episodes: 0); set it to null"
+            )
         if self.select not in ("time", "margin"):
             raise ValueError(f"select must be time or margin, got {self.select!r}")
         for sec in (self.ppo, self.sac):

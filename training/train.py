@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines.evaluate import SEED_SPLITS, make_policy, rank_key, run_episodes, split_seeds
-from baselines.policies import ExpertPolicy, SB3Policy
+from baselines.policies import ExpertPolicy, SB3Policy, log_features
 from setagg_env.envs.vec_env import SetAggVecEnv
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
@@ -40,15 +40,43 @@ def linear_schedule(value: float):
     return f
 
 
+def _log_features_wrapper(venv: Any, scale: float) -> Any:
+    """``venv`` whose observations carry :func:`~baselines.policies.log_features` at ``scale``."""
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class LogFeatures(VecEnvWrapper):
+        def __init__(self, venv: Any) -> None:
+            d = venv.observation_space.shape[0]
+            space = gym.spaces.Box(-np.inf, np.inf, (2 * d,), np.float32)
+            super().__init__(venv, observation_space=space)
+
+        def reset(self) -> Any:
+            return log_features(self.venv.reset(), scale)
+
+        def step_wait(self) -> Any:
+            obs, rew, done, infos = self.venv.step_wait()
+            for i in infos:  # SB3 bootstraps truncated episodes from this one
+                if "terminal_observation" in i:
+                    i["terminal_observation"] = log_features(i["terminal_observation"], scale)
+            return log_features(obs, scale), rew, done, infos
+
+    return LogFeatures(venv)
+
+
 def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
     """The training VecEnv: every agent of every env one slot (the env applies the ``action=``
-    map), then VecMonitor and (``cfg["normalize"]``) VecNormalize on top."""
+    map), then VecMonitor, :func:`~baselines.policies.log_features` (``normalize.log_features``)
+    and (``cfg["normalize"]``) VecNormalize on top."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     venv = SetAggVecEnv(num_envs=cfg["num_envs"], **dict(cfg["env"]))
     venv.seed(SEED_SPLITS["train"] + 10_000 * seed)
     venv = VecMonitor(venv)
     nz = cfg.get("normalize") or {}
+    if nz.get("log_features") is not None:
+        venv = _log_features_wrapper(venv, float(nz["log_features"]))
     if normalize and (nz.get("obs") or nz.get("reward")):
         gamma = cfg[cfg["algo"]]["gamma"]
         venv = VecNormalize(
@@ -200,7 +228,8 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
 
         def _policy(self, deterministic: bool) -> SB3Policy:
             vn = _normalizer(self.model)
-            return SB3Policy(self.model, deterministic=deterministic, normalizer=vn)
+            lf = cfg["normalize"].get("log_features")
+            return SB3Policy(self.model, deterministic, normalizer=vn, log_features=lf)
 
         def _evaluate(self) -> None:
             t_eval = time.time()
