@@ -308,6 +308,7 @@ class SB3Policy(Policy):
     def __init__(
         self,
         model: Any,
+        *,
         env: Any = None,
         deterministic: bool = True,
         normalizer: Any = None,

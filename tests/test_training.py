@@ -136,6 +136,9 @@ def test_log_features_model_folder_acts_on_the_features_it_was_trained_on(tmp_pa
     np.testing.assert_allclose(log_features(x, 0.01)[5:], np.sign(x) * np.log1p(np.abs(x) / 0.01))
     out = tmp_path / "lf"
     train(cfg, out, seed=0, progress=False)
+    with open(out / "eval.csv") as f:  # validation with and without the policy's noise
+        rows = list(csv.DictReader(f))
+    assert all(r["stoch_energy_mean"] != r["energy_mean"] for r in rows)
     pol = make_policy(str(out / "best"), ENV)
     assert pol.log_features == 0.01 and pol.normalizer.obs_rms.mean.shape == (2 * d,)
     o = np.linspace(-3, 3, 3 * d, dtype=np.float32).reshape(3, d)

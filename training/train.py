@@ -229,7 +229,9 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
         def _policy(self, deterministic: bool) -> SB3Policy:
             vn = _normalizer(self.model)
             lf = cfg["normalize"].get("log_features")
-            return SB3Policy(self.model, deterministic, normalizer=vn, log_features=lf)
+            return SB3Policy(
+                self.model, deterministic=deterministic, normalizer=vn, log_features=lf
+            )
 
         def _evaluate(self) -> None:
             t_eval = time.time()
