@@ -334,6 +334,14 @@ class SB3Policy(Policy):
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
         flat = log_features(o.reshape(-1, o.shape[-1]), self.log_features)
+        want = self.model.observation_space.shape[-1]
+        if flat.shape[-1] != want:
+            lf = f" with log_features {self.log_features:g}" if self.log_features else ""
+            raise ValueError(
+                f"the model was trained on {want} observation entries but gets {flat.shape[-1]} "
+                f"(an observation of {o.shape[-1]}{lf}): evaluate it with the env options it was "
+                "trained with (--config MODEL_FOLDER/config.yaml)"
+            )
         if self.normalizer is not None:
             flat = self.normalizer.normalize_obs(flat).astype(np.float32)
         a, _ = self.model.predict(flat, deterministic=self.deterministic)

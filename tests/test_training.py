@@ -148,6 +148,10 @@ def test_log_features_model_folder_acts_on_the_features_it_was_trained_on(tmp_pa
     np.testing.assert_allclose(pol.act_batch(o), np.clip(want, -1, 1))
     res = evaluate([str(out / "best")], ENV, episodes=2, out=None, progress=False)
     assert np.isfinite(res["lf/best"]["final_dist_mean"])
+    with pytest.raises(
+        ValueError, match=rf"trained on {2 * d} observation entries but gets {2 * d + 2}"
+    ):
+        pol.act_batch(np.zeros((3, d + 1), np.float32))  # another env's observation
 
 
 def test_gains_vec_env_at_zero_action_is_the_base_law():
