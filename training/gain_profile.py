@@ -21,13 +21,9 @@ from typing import Any
 import numpy as np
 
 from baselines.evaluate import make_core, make_policy, policy_env_options, split_seeds
+from setagg_env._validate import positive_int
 
 BINS = (0.0, 0.01, 0.05, 0.1, 0.3, 1.0, 3.0, 10.0, np.inf)
-
-
-def _check_episodes(episodes: int) -> None:
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
 
 
 def gain_profile(
@@ -36,7 +32,7 @@ def gain_profile(
     """Per error bin: ``{"lo", "hi", "share", "k", "position_gain"}`` (medians over the
     agent-steps in the bin) of ``spec`` acting in its own gains space on ``episodes`` validation
     seeds for ``steps`` control periods (default the episode)."""
-    _check_episodes(episodes)
+    positive_int("episodes", episodes)
     pol = make_policy(spec, env_options)
     opts = policy_env_options(pol, env_options)
     seeds = split_seeds("validation", episodes)
@@ -79,7 +75,7 @@ def timeline(
     X₀ and of the largest pair spread (times beyond the episode are left out)."""
     from setagg_env.model import metrics as mt
 
-    _check_episodes(episodes)
+    positive_int("episodes", episodes)
     pol = make_policy(spec, env_options)
     seeds = split_seeds("validation", episodes)
     b = make_core(policy_env_options(pol, env_options), num_envs=len(seeds))
