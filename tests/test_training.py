@@ -154,6 +154,33 @@ def test_log_features_model_folder_acts_on_the_features_it_was_trained_on(tmp_pa
         pol.act_batch(np.zeros((3, d + 1), np.float32))  # another env's observation
 
 
+@pytest.mark.parametrize("use_sde", [False, True])
+def test_sigma_schedule_sets_log_std_before_each_rollout_and_does_not_train_it(tmp_path, use_sde):
+    """ppo.log_std_final: log σ (the Gaussian's, or gSDE's matrix) is log_std_at the rollout's
+    first agent-step, the same in every entry (not trained); the step-0 checkpoint has the
+    initial value."""
+    from stable_baselines3 import PPO
+
+    from training.train import log_std_at
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    cfg = _cfg(env=env, bc_episodes=0, timesteps=2048)
+    cfg["ppo"] = {**cfg["ppo"], "log_std_init": -1.0, "log_std_final": -3.0, "use_sde": use_sde}
+    out = tmp_path / "sched"
+    train(cfg, out, seed=0, progress=False)
+    rollout = cfg["ppo"]["n_steps"] * make_vec_env(cfg, 0, normalize=False).num_envs
+    start = PPO.load(checkpoint_folder(out, 0) / "model.zip").policy.log_std.detach().numpy()
+    np.testing.assert_allclose(start, -1.0)
+    final = PPO.load(out / "model.zip").policy.log_std.detach().numpy()
+    want = log_std_at(cfg, cfg["timesteps"] - rollout, 0.0)
+    assert -3.0 < want < -1.0
+    np.testing.assert_allclose(final, want, rtol=1e-6)
+    # the time limit ends the schedule first where it is the shorter
+    timed = {**cfg, "time_limit_s": 100.0}
+    assert log_std_at(timed, 0, 50.0) == pytest.approx(-2.0)
+    assert log_std_at(timed, 2048, 10.0) == pytest.approx(-3.0)
+
+
 def test_gains_vec_env_at_zero_action_is_the_base_law():
     """The training VecEnv in the gains space, fed zeros, steps exactly as the torque VecEnv fed
     the base law's raw proposal (the env clips it)."""
@@ -183,6 +210,7 @@ def test_gains_vec_env_at_zero_action_is_the_base_law():
         ({"threads": 0}, "threads must be >= 1"),
         ({"normalize": {"log_features": 0}}, "log_features must be a positive scale"),
         ({"normalize": {"log_features": 0.01}, "bc_episodes": 4}, "log_features is built for PPO"),
+        ({"algo": "sac", "ppo": {"log_std_final": -4}}, "log_std_final .* is built for algo: ppo"),
     ],
 )
 def test_config_schema_refuses_naming_the_key(over, match):

@@ -44,6 +44,10 @@ class PPOConfig:
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
     activation: str = "tanh"
     log_std_init: float = 0.0
+    #: σ schedule: log σ moves linearly from ``log_std_init`` to this value over the run (by
+    #: agent-steps of ``timesteps`` or seconds of ``time_limit_s``, whichever ends first) and is
+    #: not learned; ``None`` (default): log σ is a learned parameter
+    log_std_final: float | None = None
     use_sde: bool = False
     sde_sample_freq: int = -1
 
@@ -122,6 +126,10 @@ class TrainConfig:
             raise ValueError(
                 "normalize.log_features is built for PPO without imitation (algo: ppo, "
                 "bc_episodes: 0); set it to null"
+            )
+        if self.ppo.log_std_final is not None and self.algo != "ppo":
+            raise ValueError(
+                "ppo.log_std_final (the σ schedule) is built for algo: ppo; set it to null"
             )
         if self.select not in ("time", "margin"):
             raise ValueError(f"select must be time or margin, got {self.select!r}")

@@ -107,6 +107,7 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     pk: dict[str, Any] = {"net_arch": net, "activation_fn": act}
     if algo == "ppo":
         pk["log_std_init"] = p.pop("log_std_init", 0.0)
+        p.pop("log_std_final", None)  # the σ schedule: a callback (log_std_schedule)
         if not p.get("use_sde"):
             p.pop("sde_sample_freq", None)
     return classes[algo](
@@ -270,6 +271,42 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
     return EvalVsExpert()
 
 
+def log_std_at(cfg: dict[str, Any], steps: int, elapsed_s: float) -> float:
+    """log σ of the σ schedule (``ppo.log_std_final``) after ``steps`` agent-steps and
+    ``elapsed_s`` seconds: linear from ``log_std_init`` to ``log_std_final`` over ``timesteps``
+    or ``time_limit_s``, whichever ends first."""
+    p = cfg["ppo"]
+    frac = steps / cfg["timesteps"]
+    if cfg.get("time_limit_s"):
+        frac = max(frac, elapsed_s / cfg["time_limit_s"])
+    a, b = p["log_std_init"], p["log_std_final"]
+    return a + (b - a) * min(frac, 1.0)
+
+
+def _log_std_schedule(cfg: dict[str, Any]):
+    """The σ schedule (``ppo.log_std_final``): before each rollout, log σ (the Gaussian's, or
+    gSDE's matrix of scales) is set to :func:`log_std_at` and the noise resampled; log σ is not
+    trained."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class LogStdSchedule(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.t0 = time.time()
+            self.model.policy.log_std.requires_grad_(False)
+
+        def _on_rollout_start(self) -> None:
+            v = log_std_at(cfg, int(self.num_timesteps), time.time() - self.t0)
+            self.model.policy.log_std.data.fill_(v)
+            if self.model.use_sde:
+                self.model.policy.reset_noise(self.training_env.num_envs)
+            self.logger.record("train/log_std_scheduled", v)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return LogStdSchedule()
+
+
 def _tensorboard_dir(out: Path) -> str | None:
     """``out/tb`` where tensorboard is installed, else None (no logging)."""
     try:
@@ -386,9 +423,14 @@ def train(
         if cfg["bc_episodes"] > 0 and torque:
             info["bc"] = _warm_start(model, cfg, seed, progress, t_start)
     remaining = cfg["timesteps"] - (model.num_timesteps if resume else 0)
+    callback = _callback(cfg, out, n_slots, seed)
+    if cfg["algo"] == "ppo" and cfg["ppo"]["log_std_final"] is not None:
+        from stable_baselines3.common.callbacks import CallbackList
+
+        callback = CallbackList([_log_std_schedule(cfg), callback])
     model.learn(
         total_timesteps=max(remaining, 1),
-        callback=_callback(cfg, out, n_slots, seed),
+        callback=callback,
         progress_bar=progress,
         reset_num_timesteps=not resume,
         tb_log_name=cfg["algo"],
