@@ -9,7 +9,7 @@ import pytest
 
 from baselines.evaluate import evaluate, make_core, make_policy, split_seeds
 from baselines.policies import ExpertPolicy
-from training.config import load_config, schema_defaults
+from training.config import DEFAULT, load_config, schema_defaults
 from training.imitation import action_error, behaviour_clone, collect_demos
 from training.train import (
     build_model,
@@ -226,6 +226,16 @@ def test_config_schema_coerces_yaml_numbers(tmp_path):
     assert cfg["ppo"]["learning_rate"] == 3e-5 and isinstance(cfg["ppo"]["gamma"], float)
     assert cfg["env"]["dt"] == 0.02 and cfg["env"]["scenario"] == "fixed"  # env merged
     assert cfg["ppo"]["n_steps"] == schema_defaults()["ppo"]["n_steps"]
+
+
+@pytest.mark.parametrize(
+    "path", sorted(p.name for p in (DEFAULT.parent).glob("*.yaml")), ids=lambda p: p
+)
+def test_every_shipped_config_loads_and_builds_its_env(path):
+    """Each training/configs/*.yaml passes the schema and its env options build the env."""
+    cfg = load_config(DEFAULT.parent / path)
+    core = make_core(cfg["env"], 1)
+    assert core.layout.size > 0
 
 
 def test_help_shows_one_default_per_option_the_configs(capsys):
