@@ -393,3 +393,23 @@ def test_gain_profile_timeline_energy_share_rises_to_one_and_errors_close():
     share = [r["energy_share"] for r in rows]
     assert [r["t"] for r in rows] == [1, 5, 20] and share == sorted(share) and share[-1] == 1.0
     assert rows[-1]["spread"] < 0.1 * rows[0]["spread"] and rows[-1]["dist_x0"] < rows[0]["dist_x0"]
+
+
+def test_front_figure_draws_a_one_run_group_once_and_a_group_with_its_mean():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from training.report import _draw_learned
+
+    row = lambda e, t: {"energy_mean": e, "time_to_eps_mean": t}  # noqa: E731
+    fig, ax = plt.subplots()
+    _draw_learned(ax, {"a": [row(1.0, 2.0)], "b": [row(1.0, 2.0), row(2.0, 3.0)]})
+    labels = ax.get_legend_handles_labels()[1]
+    plt.close(fig)
+    assert labels == [
+        "learned: a (1 seed)",
+        "learned: b, each seed",
+        "learned: b (mean ± std, 2 seeds)",
+    ]

@@ -243,7 +243,8 @@ LEARNED_STYLES = [
 
 
 def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
-    """Each learned group: every seed that reached ε, and their mean ± std."""
+    """Each learned group: every seed that reached ε, and their mean ± std (a one-run group:
+    its point alone)."""
     for gi, (name, rows) in enumerate(learned.items()):
         e = np.array([r["energy_mean"] for r in rows])
         t = np.array([r["time_to_eps_mean"] for r in rows])
@@ -252,20 +253,24 @@ def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
         if not good.any():
             continue
         col, mk = LEARNED_STYLES[gi % len(LEARNED_STYLES)]  # distinct colour and marker
+        if ng == 1:  # one run: its point, once
+            ax.plot(e[good], t[good], mk, ms=9, color=col, mec="k", zorder=5,
+                    label=f"learned: {name} (1 seed)")  # fmt: skip
+            continue
         ax.plot(e[good], t[good], mk, ms=5, color=col, mec="k", mew=0.5, zorder=5, alpha=0.8,
                 label=f"learned: {name}, each seed")  # fmt: skip
         ax.errorbar(
             e[good].mean(),
             t[good].mean(),
-            xerr=e[good].std() if good.sum() > 1 else None,
-            yerr=t[good].std() if good.sum() > 1 else None,
+            xerr=e[good].std(),
+            yerr=t[good].std(),
             fmt=mk,
             ms=9,
             color=col,
             mec="k",
             capsize=4,
             zorder=5,
-            label=f"learned: {name} (mean ± std, {ng} seed{'s' * (ng > 1)})",
+            label=f"learned: {name} (mean ± std, {ng} seeds)",
         )
 
 
