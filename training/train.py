@@ -107,7 +107,7 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     pk: dict[str, Any] = {"net_arch": net, "activation_fn": act}
     if algo == "ppo":
         pk["log_std_init"] = p.pop("log_std_init", 0.0)
-        p.pop("log_std_final", None)  # the σ schedule: a callback (log_std_schedule)
+        p.pop("log_std_final", None)  # the σ schedule is a callback: _log_std_schedule
         if not p.get("use_sde"):
             p.pop("sde_sample_freq", None)
     return classes[algo](
@@ -286,7 +286,7 @@ def log_std_at(cfg: dict[str, Any], steps: int, elapsed_s: float) -> float:
 def _log_std_schedule(cfg: dict[str, Any]):
     """The σ schedule (``ppo.log_std_final``): before each rollout, log σ (the Gaussian's, or
     gSDE's matrix of scales) is set to :func:`log_std_at` and the noise resampled; log σ is not
-    trained."""
+    trained. On ``--resume`` the agent-steps carry over and the clock restarts."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class LogStdSchedule(BaseCallback):
