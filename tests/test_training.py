@@ -413,3 +413,21 @@ def test_front_figure_draws_a_one_run_group_once_and_a_group_with_its_mean():
         "learned: b, each seed",
         "learned: b (mean ± std, 2 seeds)",
     ]
+
+
+def test_validation_does_not_change_what_training_draws(tmp_path):
+    """The stochastic validation samples from torch's generator; training (rollouts,
+    minibatches) draws the same numbers whether validation runs 1 or 3 episodes."""
+    import torch as th
+    from stable_baselines3 import PPO
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    params = []
+    for n in (1, 3):
+        out = tmp_path / f"v{n}"
+        train(_cfg(env=env, bc_episodes=0, timesteps=2048, eval_every=256, eval_episodes=n), out,
+              seed=0, progress=False)  # fmt: skip
+        params.append(
+            th.nn.utils.parameters_to_vector(PPO.load(out / "model.zip").policy.parameters())
+        )
+    assert th.equal(params[0], params[1])

@@ -14,11 +14,13 @@ split and keeps the best model folder in ``best/``; report results on the test s
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import functools
 import json
 import shutil
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -193,6 +195,25 @@ def _eval_line(row: dict[str, float], steps: int, stochastic: bool) -> str:
     )
 
 
+@contextlib.contextmanager
+def _rng_kept() -> Iterator[None]:
+    """Restore the global random states (torch, NumPy, ``random``) on exit: the stochastic
+    validation samples from torch's generator, which PPO's rollouts and minibatches share."""
+    import random
+
+    import numpy as np
+    import torch as th
+
+    # SB3 shuffles minibatches with NumPy's legacy global generator: that is the state kept
+    states = th.get_rng_state(), np.random.get_state(), random.getstate()  # noqa: NPY002
+    try:
+        yield
+    finally:
+        th.set_rng_state(states[0])
+        np.random.set_state(states[1])  # noqa: NPY002
+        random.setstate(states[2])
+
+
 def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -235,6 +256,10 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             )
 
         def _evaluate(self) -> None:
+            with _rng_kept():  # training draws the same numbers whatever validation does
+                self._validate()
+
+        def _validate(self) -> None:
             t_eval = time.time()
             s = run_episodes(self._policy(True), seeds, env_opts).summary()
             row = {"timesteps": int(self.num_timesteps), "wall_s": time.time() - self.t0, **s}
