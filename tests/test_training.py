@@ -365,6 +365,20 @@ def test_learning_curve_expert_line_is_the_runs_own_validation(tmp_path, monkeyp
     assert seen["energy_mean"] == own["energy_mean"]
 
 
+def test_run_config_of_a_run_stopped_before_its_end_is_its_starting_config(tmp_path):
+    """A run stopped early has ``config.json`` (written at its start) but no ``config.yaml``
+    (written at its end): the report reads the former (its validation size, its env)."""
+    import training.report as rep
+
+    run = tmp_path / "r"
+    train(_cfg(select="time", bc_episodes=0, timesteps=1024, eval_episodes=3), run, progress=False)
+    full = rep._run_config(run)
+    (run / "config.yaml").unlink()
+    started = rep._run_config(run)
+    assert started["eval_episodes"] == full["eval_episodes"] == 3
+    assert started["env"]["max_cycles"] == full["env"]["max_cycles"] == ENV["max_cycles"]
+
+
 def test_gain_profile_of_an_untrained_model_around_a_schedule_is_the_schedule(tmp_path):
     """A fresh model in the gains space around a GainSchedule acts ≈ 0, so its profile shows the
     schedule: far gains (k 2, g 1) for errors above the threshold, near gains (k 3, g 8) below."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -51,10 +52,15 @@ def _read_curve(run: Path) -> dict[str, np.ndarray]:
 
 
 def _run_config(run: Path) -> dict[str, Any]:
+    """A run's config: ``config.yaml`` (written when the run ends), else ``config.json`` (written
+    when it starts: a run stopped early has only that)."""
     from setagg_env.options import load_yaml_file
 
     p = run / "config.yaml"
-    return load_yaml_file(p) if p.is_file() else {}
+    if p.is_file():
+        return load_yaml_file(p)
+    p = run / "config.json"
+    return json.loads(p.read_text()) if p.is_file() else {}
 
 
 def run_model(run: Path, which: str = "best") -> Path:
@@ -166,7 +172,7 @@ def learning_curves(
     fig.set_figheight(fig.get_figheight() + extra)
     frac = extra / fig.get_figheight()
     fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
-    fig.suptitle(title)
+    fig.suptitle("\n".join(textwrap.wrap(title, 150)))  # a long title stays inside the figure
     _save_figure(fig, path, rect=(0, frac, 1, 1))
 
 
