@@ -34,7 +34,6 @@ from .policies import (
     SB3Policy,
     ZeroPolicy,
     expert_from_params,
-    model_config,
     parse_policy_spec,
 )
 
@@ -327,8 +326,7 @@ def make_policy(
         p.is_dir() and ((p / "model.zip").is_file() or (p / "best_model.zip").is_file())
     ):
         pol = SB3Policy(str(p))
-        cfg = model_config(p) or {}
-        pol.env_action = (cfg.get("env") or {}).get("action", env_options.get("action"))
+        pol.env_action = (pol.config.get("env") or {}).get("action", env_options.get("action"))
         pol.name = p.parent.name + "/" + p.stem if not p.is_dir() or p.name == "best" else p.name
         return pol
     if p.is_dir():

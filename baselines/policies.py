@@ -315,13 +315,14 @@ class SB3Policy(Policy):
         log_features: float | None = None,
     ) -> None:
         path = None
+        #: the training config saved beside the model (``{}`` for a bare model object)
+        self.config: dict[str, Any] = {}
         if isinstance(model, str | Path):
             path = model_file(model)
             model = load_sb3(str(path))
+            self.config = model_config(path) or {}
             if log_features is None:
-                log_features = ((model_config(path) or {}).get("normalize") or {}).get(
-                    "log_features"
-                )
+                log_features = (self.config.get("normalize") or {}).get("log_features")
         self.log_features = log_features
         self.model = model
         self.deterministic = deterministic
