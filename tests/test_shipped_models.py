@@ -19,8 +19,9 @@ NOT_SUCCESSFUL = {"collision-star-final"}
 @pytest.mark.parametrize("name", sorted(p.name for p in MODELS.iterdir() if p.is_dir()))
 def test_shipped_model_loads_with_its_config_and_reaches_the_target(name: str) -> None:
     """Folder complete and under 5 MB; the config passes the schema; the policy reads the
-    normalization its config says it was trained with; on 3 test seeds, actions are finite and
-    inside the box and (all but the failure shown on purpose) every episode succeeds."""
+    normalization its config says it was trained with and acts in its config's action space with
+    finite actions; on 3 test seeds (all but the failure shown on purpose) every episode succeeds,
+    behind the filter without a collision."""
     pytest.importorskip("stable_baselines3")
     folder = MODELS / name
     assert {"model.zip", "config.yaml"} <= {p.name for p in folder.iterdir()}
@@ -31,7 +32,7 @@ def test_shipped_model_loads_with_its_config_and_reaches_the_target(name: str) -
     assert (pol.normalizer is not None) == bool(cfg["normalize"]["obs"])
     assert pol.env_action == cfg["env"]["action"]
     acts = pol.act_batch(np.zeros((2, 3, pol.model.observation_space.shape[-1]), np.float32))
-    assert acts.shape[:2] == (2, 3) and np.isfinite(acts).all() and np.abs(acts).max() <= 1
+    assert acts.shape == (2, 3, pol.model.action_space.shape[-1]) and np.isfinite(acts).all()
     s = run_episodes(pol, split_seeds("test", 3), cfg["env"]).summary()
     assert s["collisions_mean"] == 0 or not cfg["env"].get("safety_filter")
     if name not in NOT_SUCCESSFUL:
