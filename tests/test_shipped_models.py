@@ -1,6 +1,6 @@
-"""Every shipped model (``docs/results/models/NAME``, README "Shipped models") is a complete model
-folder that loads with its own config and normalization and still does what its README row
-says on seeded test episodes."""
+"""Every shipped model (``docs/results/models/NAME``, named in the README's results sections) is
+a complete model folder that loads with its own config and normalization and still does what
+its README row says on seeded test episodes."""
 
 from pathlib import Path
 
