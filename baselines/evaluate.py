@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -203,25 +204,44 @@ def analytic_front(
     k_grid=K_GRID,
     gain_grid=GAIN_GRID,
     progress: bool = False,
+    law_grid: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every applicable law over ``k × position_gain`` on the same ``seeds`` (torque action
-    space): rows ``{"law", "k", "position_gain", "spec", **summary}``."""
+    """Every applicable law over ``k × position_gain`` (× every ``law_grid`` parameter, e.g.
+    ``{"R": (0.5, 1, 2)}`` for control3's barrier radius) on the same ``seeds`` (torque action
+    space): rows ``{"law", "k", "position_gain", "spec", "law_params", **summary}``."""
     env = make_core({**env_options, "action": "torque"}, 1)
+    names = list(law_grid or {})
+    extras = [
+        dict(zip(names, v, strict=True)) for v in itertools.product(*(law_grid or {}).values())
+    ]
     rows = []
     for law in laws or front_laws(env_options):
-        for k in k_grid:
-            for g in gain_grid:
-                pol = expert_from_params(env, {"law": law, "k": k, "position_gain": g})
-                pol.env_action = "torque"
-                s = run_episodes(pol, seeds, env_options).summary()
-                rows.append({"law": law, "k": k, "position_gain": g, "spec": pol.label(), **s})
-                if progress:
-                    print(
-                        f"  {pol.label():45s} success {s['success_rate']:.2f}  time to eps "
-                        f"{fmt(s['time_to_eps_mean'])} s  energy {fmt(s['energy_mean'])}",
-                        flush=True,
-                    )
+        for extra in extras:
+            for k in k_grid:
+                for g in gain_grid:
+                    params = {"law": law, "k": k, "position_gain": g, **extra}
+                    pol = expert_from_params(env, params)
+                    pol.env_action = "torque"
+                    s = run_episodes(pol, seeds, env_options).summary()
+                    rows.append(
+                        {"law": law, "k": k, "position_gain": g, "spec": pol.label(),
+                         "law_params": extra, **s}
+                    )  # fmt: skip
+                    if progress:
+                        print(
+                            f"  {pol.label():45s} success {s['success_rate']:.2f}  time to eps "
+                            f"{fmt(s['time_to_eps_mean'])} s  energy {fmt(s['energy_mean'])}",
+                            flush=True,
+                        )
     return rows
+
+
+def front_params(row: dict[str, Any]) -> dict[str, Any]:
+    """The expert parameters of a grid row (``law``, ``k``, ``position_gain``, its law grid's)."""
+    return {
+        **{k: row[k] for k in ("law", "k", "position_gain")},
+        **row.get("law_params", {}),
+    }
 
 
 def pareto(rows: list[dict[str, Any]], min_success: float = 0.0) -> list[dict[str, Any]]:
@@ -280,17 +300,19 @@ def tune_expert(
     laws: list[str] | None = None,
     k_grid=K_GRID,
     gain_grid=GAIN_GRID,
+    law_grid: dict[str, Any] | None = None,
 ) -> tuple[ExpertPolicy, dict[str, Any]]:
     """The honest opponent: the best point of the analytic front (every applicable law over
     ``k × position_gain``, same torque bound) on training ``seeds``, ranked by success rate,
     then time to ε; its validation-seed summary is reported beside it."""
-    rows = analytic_front(env_options, seeds, laws, k_grid, gain_grid)
+    rows = analytic_front(env_options, seeds, laws, k_grid, gain_grid, law_grid=law_grid)
     best = max(rows, key=rank_key)
     env = make_core({**env_options, "action": "torque"}, 1)
-    pol = expert_from_params(env, {k: best[k] for k in ("law", "k", "position_gain")})
+    pol = expert_from_params(env, front_params(best))
     pol.env_action = "torque"
     pol.name = "tuned-expert"
     info: dict[str, Any] = {k: best[k] for k in ("law", "k", "position_gain", "spec")}
+    info["law_params"] = best["law_params"]
     info["train"] = {k: v for k, v in best.items() if k not in info}
     if validation_seeds:
         info["validation"] = run_episodes(pol, validation_seeds, env_options).summary()

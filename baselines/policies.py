@@ -107,6 +107,8 @@ class ExpertPolicy(Policy):
                 f"{law.name} needs sensed slots: build the env with sensed_slots > 0 and a sensing_radius"
             )
         self.law = law
+        # the law the spec's bare name means here: the scenario's own, else the class defaults
+        self._named_law = b.law if getattr(b.law, "name", None) == law.name else None
         self.position_gain = float(position_gain)
         positive("position_gain", self.position_gain)
         if isinstance(schedule, dict):
@@ -126,9 +128,14 @@ class ExpertPolicy(Policy):
             )
 
     def label(self) -> str:
-        """``expert:law=control2,k=2,position_gain=4`` (the spec that rebuilds it; a schedule
-        adds ``,far_k=..,far_gain=..,threshold=..``)."""
+        """``expert:law=control2,k=2,position_gain=4`` (the spec that rebuilds it; a law
+        parameter other than the scenario's adds ``,R=..``, a schedule
+        ``,far_k=..,far_gain=..,threshold=..``)."""
         s = f"expert:law={self.law.name},k={self.law.k:g},position_gain={self.position_gain:g}"
+        ref = (self._named_law or ctl.law_from_dict(self.law.name)).to_dict()
+        for key, v in self.law.to_dict().items():
+            if key not in ("type", "k") and ref.get(key) != v:
+                s += f",{key}={v:g}"
         if self.schedule is not None:
             sc = self.schedule
             s += f",far_k={sc.far_k:g},far_gain={sc.far_gain:g},threshold={sc.threshold:g}"

@@ -129,3 +129,36 @@ def test_filter_mode_is_checked():
     assert filter_variants({**COLL, "safety_filter": {"v_max": 1.5}}, "on")[0][1][
         "safety_filter"
     ] == {"v_max": 1.5}
+
+
+def test_a_law_grid_adds_control3s_barrier_radius_to_the_front():
+    """``law_grid={"R": …}``: one row per barrier radius, each named by a spec that rebuilds it
+    (the scenario's own R stays out of the name), and a shorter barrier behind the filter is a
+    different law (here: it reaches ε sooner on the same seeds)."""
+    from baselines.evaluate import front_params, make_policy, run_episodes
+    from training.config import load_config
+
+    env = {**load_config("training/configs/collision.yaml")["env"], "max_cycles": 400}  # 8 s
+    seeds = split_seeds("validation", 4)
+    rows = analytic_front(env, seeds, k_grid=(2.0,), gain_grid=(1.0,), law_grid={"R": (0.75, 2.0)})
+    assert [r["law_params"] for r in rows] == [{"R": 0.75}, {"R": 2.0}]
+    assert [r["spec"] for r in rows] == [
+        "expert:law=control3,k=2,position_gain=1,R=0.75",
+        "expert:law=control3,k=2,position_gain=1",
+    ]
+    assert front_params(rows[0]) == {"law": "control3", "k": 2.0, "position_gain": 1.0, "R": 0.75}
+    again = run_episodes(make_policy(rows[0]["spec"], env), seeds, env).summary()
+    assert again["energy_mean"] == rows[0]["energy_mean"]
+    assert rows[0]["success_rate"] == 1.0 and rows[0]["collisions_mean"] == 0
+    assert rows[0]["time_to_eps_mean"] < rows[1]["time_to_eps_mean"]
+
+
+def test_report_refuses_a_malformed_law_grid(capsys):
+    from training.report import main as report_main
+
+    with pytest.raises(SystemExit):
+        report_main(["--law-grid", "R0.5,1"])
+    assert "NAME=V1,V2" in capsys.readouterr().err
+    assert report_main(["--law-grid", "Q=1,2", "--episodes", "1", "--tune-episodes", "1",
+                        "--config", "training/configs/collision.yaml"]) == 2  # fmt: skip
+    assert "unknown parameter(s) ['Q']" in capsys.readouterr().out

@@ -3,6 +3,7 @@ evaluates; imitation lowers action error; the config schema coerces or refuses a
 
 import csv
 import json
+import math
 
 import numpy as np
 import pytest
@@ -269,6 +270,20 @@ def test_select_by_margin_against_the_validation_front(tmp_path):
     assert all("margin" in r and r["margin"] != "" for r in rows)
     with pytest.raises(ValueError, match="select must be time or margin"):
         load_config(select="energy")
+
+
+def test_selection_breaks_a_tie_of_margins_by_time():
+    """Where no validation grid point has a checkpoint's success its margin is inf: a later,
+    faster checkpoint of the same success then wins (the first one used to be kept)."""
+    from training.train import selection_key
+
+    early = {"success_rate": 1.0, "time_to_eps_mean": 2.9}
+    late = {"success_rate": 1.0, "time_to_eps_mean": 2.7}
+    assert selection_key(late, math.inf) > selection_key(early, math.inf)
+    assert selection_key(early, 1.3) > selection_key(late, 1.2)  # the margin first
+    worse = {"success_rate": 0.97, "time_to_eps_mean": 1.0}
+    assert selection_key(early, 1.0) > selection_key(worse, math.inf)  # success before all
+    assert selection_key(late) > selection_key(early)  # select: time
 
 
 def test_an_option_changes_one_reward_weight_and_replaces_action_and_randomize_whole():

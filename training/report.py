@@ -29,6 +29,7 @@ from baselines.evaluate import (
     K_GRID,
     analytic_front,
     beats_front,
+    front_params,
     make_core,
     make_policy,
     pareto,
@@ -184,6 +185,9 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     sc = None
     for law in sorted({r["law"] for r in ok}):
         rs = [r for r in ok if r["law"] == law]
+        dims = " × ".join(
+            ["k", "position gain", *sorted({p for r in rs for p in r.get("law_params", {})})]
+        )
         sc = ax.scatter(
             [r["energy_mean"] for r in rs],
             [r["time_to_eps_mean"] for r in rs],
@@ -195,7 +199,7 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
             s=36,
             edgecolors="k",
             linewidths=0.4,
-            label=f"{law} grid (k × position gain)",
+            label=f"{law} grid ({dims})",
             zorder=2,
         )
     front = pareto(grid, min_success=min_success)
@@ -366,17 +370,20 @@ def _tune_expert(
     k_grid,
     gain_grid,
     t0: float,
+    law_grid: dict[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
     """The analytic front on the training seeds, its best point and that point as the tuned
     expert (with its validation summary): ``(grid_train, best, tuned)``; ``t0``: the report's
     start, for the elapsed time printed."""
     print(f"analytic front on {len(train_seeds)} training seeds (tuning) ...", flush=True)
-    grid_train = analytic_front(env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid)
+    grid_train = analytic_front(
+        env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid
+    )
     best = max(grid_train, key=rank_key)
-    tuned_pol = expert_from_params(sc, {k: best[k] for k in ("law", "k", "position_gain")})
+    tuned_pol = expert_from_params(sc, front_params(best))
     tuned_pol.env_action = "torque"
     tuned = {
-        **{k: best[k] for k in ("law", "k", "position_gain", "spec")},
+        **{k: best[k] for k in ("law", "k", "position_gain", "spec", "law_params")},
         "train": {k: best[k] for k in METRICS},
         "validation": run_episodes(tuned_pol, val, env_opts).summary(),
     }
@@ -596,18 +603,21 @@ def _target_lines(
 
 def _grid_lines(grid: list[dict[str, Any]]) -> list[str]:
     """The analytic grid on the test seeds, marking the points on the front."""
+    extra = sorted({key for r in grid for key in r.get("law_params", {})})
+    cols = "".join(f" {key} |" for key in extra)
     lines = [
         "",
         "Analytic grid on the test seeds (front = not beaten in both time and energy by a "
         "point of success ≥ its own):",
         "",
-        "| law | k | position gain | success | time to ε [s] | energy | on front |",
-        "|---|---|---|---|---|---|---|",
+        f"| law | k | position gain |{cols} success | time to ε [s] | energy | on front |",
+        "|---" * (7 + len(extra)) + "|",
     ]
     fr = {id(r) for r in pareto(grid, min_success=0.0)}
     for r in grid:
+        vals = "".join(f" {r.get('law_params', {}).get(key, float('nan')):g} |" for key in extra)
         lines.append(
-            f"| {r['law']} | {r['k']:g} | {r['position_gain']:g} | {fmt(r['success_rate'])} | "
+            f"| {r['law']} | {r['k']:g} | {r['position_gain']:g} |{vals} {fmt(r['success_rate'])} | "
             f"{fmt(r['time_to_eps_mean'])} | {fmt(r['energy_mean'])} | {'yes' if id(r) in fr else ''} |"
         )
     return lines
@@ -664,11 +674,12 @@ def report(
     config_name: str = "",
     seed: int = 0,
     checkpoints: bool = False,
+    law_grid: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Every table and figure of one scenario into ``out``; returns the results dict.
     ``seed``: offset into the test split (the same for every policy and grid point);
     ``checkpoints``: also every checkpoint of every run on the test seeds (``checkpoints.csv``,
-    ``checkpoints.png``)."""
+    ``checkpoints.png``); ``law_grid``: more law parameters for the front (``{"R": (0.5, 2)}``)."""
     t0 = time.time()
     from .train import checkpoint_folders
 
@@ -681,9 +692,11 @@ def report(
     train_seeds = split_seeds("train", tune_episodes, offset=900_000)
     val = split_seeds("validation", tune_episodes, offset=900_000)
     sc = make_core({**env_opts, "action": "torque"}, 1)
-    grid_train, best, tuned = _tune_expert(env_opts, sc, train_seeds, val, k_grid, gain_grid, t0)
+    grid_train, best, tuned = _tune_expert(
+        env_opts, sc, train_seeds, val, k_grid, gain_grid, t0, law_grid
+    )
     print(f"analytic front on {episodes} test seeds ...", flush=True)
-    grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid)
+    grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid)
     tuned["test"] = next(r for r in grid if r["spec"] == best["spec"])
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
     analytic = _analytic_rows(rows)  # baselines given by an expert spec: their margin too
@@ -759,6 +772,14 @@ def _grid_str(values: Any) -> str:
     return ",".join(f"{v:g}" for v in values)
 
 
+def _law_grid(text: str) -> tuple[str, tuple[float, ...]]:
+    """``"R=0.5,1,2"`` → ``("R", (0.5, 1.0, 2.0))``."""
+    name, eq, vals = text.partition("=")
+    if not eq or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=V1,V2,..., e.g. R=0.5,1,2; got {text!r}")
+    return name.strip(), _grid(vals)
+
+
 def _grid(text: str) -> tuple[float, ...]:
     """``"0.5,1,2"`` → ``(0.5, 1.0, 2.0)``: positive, finite, distinct values."""
     try:
@@ -812,6 +833,15 @@ def main(argv: list[str] | None = None) -> int:
             default=tuple(default),
             help=f"comma-separated values of the front's grid (default: {_grid_str(default)})",
         )
+    ap.add_argument(
+        "--law-grid",
+        action="append",
+        type=_law_grid,
+        default=[],
+        metavar="NAME=V1,V2",
+        help="a law parameter the front also runs over, e.g. R=0.5,0.75,1,2 (control3's barrier "
+        "radius; repeatable; default: the scenario's)",
+    )
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
     ap.add_argument(
         "--checkpoints",
@@ -854,6 +884,7 @@ def main(argv: list[str] | None = None) -> int:
             config_name=args.config or "",
             seed=args.seed,
             checkpoints=args.checkpoints,
+            law_grid=dict(args.law_grid) or None,
         )
     except ValueError as exc:
         print(f"error: {exc}")

@@ -274,9 +274,7 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
                 from baselines.evaluate import beats_front
 
                 row["margin"] = beats_front(s, self.grid)["factor"]
-                key = (s["success_rate"], row["margin"])
-            else:
-                key = rank_key(s)
+            key = selection_key(s, row.get("margin"))
             ck = checkpoint_folder(out, int(self.num_timesteps))
             save_model(self.model, ck, {**cfg, "seed": seed})
             if self.best is None or key > self.best:
@@ -294,6 +292,16 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             return True
 
     return EvalVsExpert()
+
+
+def selection_key(s: dict[str, float], margin: float | None = None) -> tuple[float, ...]:
+    """The order of ``best/``: success, then (``select: margin``) the margin against the
+    validation front, then time to ε. The margin is ``inf`` where no grid point has the
+    checkpoint's success (a 32-episode front on collision-complete has none at 1.00): time
+    then breaks the tie instead of the first such checkpoint being kept."""
+    if margin is None:
+        return rank_key(s)
+    return (s["success_rate"], margin, rank_key(s)[1])
 
 
 def log_std_at(cfg: dict[str, Any], steps: int, elapsed_s: float) -> float:
