@@ -236,7 +236,9 @@ def _draw_experts(ax: Any, expert: dict[str, float], tuned: dict[str, Any]) -> N
         color="tab:orange",
         mec="k",
         zorder=4,
-        label=f"tuned expert ({tuned['law']}, k={tuned['k']:g}, gain {tuned['position_gain']:g})",
+        label=f"tuned expert ({tuned['law']}, k={tuned['k']:g}, gain {tuned['position_gain']:g}"
+        + "".join(f", {p} {v:g}" for p, v in tuned.get("law_params", {}).items())
+        + ")",
     )
 
 
