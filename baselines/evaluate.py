@@ -236,6 +236,19 @@ def analytic_front(
     return rows
 
 
+def speed_limit_bound(env_options: dict[str, Any], seeds: list[int]) -> np.ndarray:
+    """Per episode, a lower bound on any policy's time to ε behind the safety filter: the filter
+    keeps every agent at ``‖q̇_i‖ ≤ v_max`` (docs/safety.md, the admissible set), so the group is
+    not within ε of X₀ before ``max_i (‖q_i(0) − X₀‖ − ε) / v_max``."""
+    b = make_core({**env_options, "action": "torque"}, len(seeds))
+    sf = b.pipeline.safety_filter
+    if sf is None:
+        raise ValueError("speed_limit_bound: the env has no safety filter; set safety_filter: true")
+    b.reset(seeds=list(seeds))
+    d = b.dist_to_x0(b.q).max(-1)
+    return np.maximum(d - b.eps, 0.0) / sf.p.v_max
+
+
 def front_params(row: dict[str, Any]) -> dict[str, Any]:
     """The expert parameters of a grid row (``law``, ``k``, ``position_gain``, its law grid's)."""
     return {
@@ -670,6 +683,11 @@ def main(argv: list[str] | None = None) -> int:
         choices=FILTER_MODES,
         help="evaluate with the safety filter as the options say, off, on, or both side by side",
     )
+    ap.add_argument(
+        "--speed-bound",
+        action="store_true",
+        help="also print the safety filter's lower bound on time to eps for these episodes",
+    )
     ap.add_argument("--out", default="runs/eval", help="output folder for tables and figures")
     args = ap.parse_args(argv)
     one_thread()
@@ -693,6 +711,12 @@ def main(argv: list[str] | None = None) -> int:
             Path(args.out),
             safety_filter=args.safety_filter,
         )
+        if args.speed_bound:
+            lb = speed_limit_bound(env_options, split_seeds(args.split, args.episodes, args.seed))
+            print(
+                f"speed-limit bound on time to eps (no policy is faster): mean {lb.mean():.3g} s, "
+                f"{lb.min():.3g}–{lb.max():.3g} s over the episodes"
+            )
     except ValueError as exc:
         print(f"error: {exc}")
         return 2

@@ -162,3 +162,22 @@ def test_report_refuses_a_malformed_law_grid(capsys):
     assert report_main(["--law-grid", "Q=1,2", "--episodes", "1", "--tune-episodes", "1",
                         "--config", "training/configs/collision.yaml"]) == 2  # fmt: skip
     assert "unknown parameter(s) ['Q']" in capsys.readouterr().out
+
+
+def test_no_policy_beats_the_filters_speed_limit_bound():
+    """Behind the filter every agent keeps ‖q̇ᵢ‖ ≤ v_max, so each successful episode's time to ε
+    is at least ``speed_limit_bound``; the bound is not vacuous (> 0 where agents start outside
+    ε) and needs a filter."""
+    from baselines.evaluate import make_policy, run_episodes, speed_limit_bound
+    from training.config import load_config
+
+    env = {**load_config("training/configs/collision.yaml")["env"], "max_cycles": 400}
+    seeds = split_seeds("test", 4)
+    lb = speed_limit_bound(env, seeds)
+    assert (lb > 0.5).all()
+    for spec in ("expert:law=control3,k=2,position_gain=1,R=0.5", "expert"):
+        r = run_episodes(make_policy(spec, env), seeds, env)
+        ok = r.success
+        assert ok.any() and (r.time_to_eps[ok] >= lb[ok]).all()
+    with pytest.raises(ValueError, match="no safety filter"):
+        speed_limit_bound({**env, "safety_filter": False}, seeds)
