@@ -1,0 +1,21 @@
+# Randomized `switching` from scratch in the gains space around control2 k = 2, position gain 2:
+# `switching_time_energy.yaml` (gSDE, 60 s training episodes, 40 M agent-steps or 14 min,
+# selection by the margin on 64 validation episodes, no linear distance terms, effort 5) with a
+# wider start of the sigma schedule: log sigma of the gSDE noise falls from -1 (instead of -2) to
+# -4 over the run. On this machine the 14-min limit ends the run first (about 26 M agent-steps),
+# so the schedule follows the clock. Evaluate with --config switching.yaml (200 s episodes).
+env:
+  reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
+  scenario: switching
+  randomize: {q0_range: 10.0, set_shift: 2.0}
+  dt: 0.1
+  substeps: 5
+  max_cycles: 600        # 60 s
+  tau_max: 20.0
+  eps: 0.05
+  action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
+ppo:
+  use_sde: true
+  sde_sample_freq: 4
+  log_std_init: -1.0
+  log_std_final: -4.0
