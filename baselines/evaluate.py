@@ -324,8 +324,7 @@ def tune_expert(
     pol = expert_from_params(env, front_params(best))
     pol.env_action = "torque"
     pol.name = "tuned-expert"
-    info: dict[str, Any] = {k: best[k] for k in ("law", "k", "position_gain", "spec")}
-    info["law_params"] = best["law_params"]
+    info: dict[str, Any] = {k: best[k] for k in ("law", "k", "position_gain", "spec", "law_params")}
     info["train"] = {k: v for k, v in best.items() if k not in info}
     if validation_seeds:
         info["validation"] = run_episodes(pol, validation_seeds, env_options).summary()

@@ -29,15 +29,13 @@ from baselines.evaluate import (
     K_GRID,
     analytic_front,
     beats_front,
-    front_params,
     make_core,
     make_policy,
     pareto,
-    rank_key,
     run_episodes,
     split_seeds,
+    tune_expert,
 )
-from baselines.policies import expert_from_params
 from setagg_env.formatting import fmt, json_clean
 from training.config import code_commit
 
@@ -177,6 +175,11 @@ def learning_curves(
     _save_figure(fig, path, rect=(0, frac, 1, 1))
 
 
+def _law_param_names(rows: list[dict[str, Any]]) -> list[str]:
+    """The law-grid parameters (``--law-grid``) the rows run over, sorted."""
+    return sorted({key for r in rows for key in r.get("law_params", {})})
+
+
 def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     """Every grid point that reached ε (marker by law, colour by success) and the front of the
     points with success ≥ ``min_success``; returns the last scatter (for the colour bar)."""
@@ -185,9 +188,7 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     sc = None
     for law in sorted({r["law"] for r in ok}):
         rs = [r for r in ok if r["law"] == law]
-        dims = " × ".join(
-            ["k", "position gain", *sorted({p for r in rs for p in r.get("law_params", {})})]
-        )
+        dims = " × ".join(["k", "position gain", *_law_param_names(rs)])
         sc = ax.scatter(
             [r["energy_mean"] for r in rs],
             [r["time_to_eps_mean"] for r in rs],
@@ -366,31 +367,24 @@ def _row_md(name: str, vals: list[dict[str, float]]) -> str:
 
 def _tune_expert(
     env_opts: dict[str, Any],
-    sc: Any,
     train_seeds: list[int],
     val: list[int],
     k_grid,
     gain_grid,
     t0: float,
     law_grid: dict[str, Any] | None = None,
-) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
-    """The analytic front on the training seeds, its best point and that point as the tuned
-    expert (with its validation summary): ``(grid_train, best, tuned)``; ``t0``: the report's
-    start, for the elapsed time printed."""
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """:func:`baselines.evaluate.tune_expert` with progress: ``(grid_train, tuned)``, the
+    analytic front on the training seeds and its best point (its validation summary, its
+    training metrics); ``t0``: the report's start, for the elapsed time printed."""
     print(f"analytic front on {len(train_seeds)} training seeds (tuning) ...", flush=True)
-    grid_train = analytic_front(
-        env_opts, train_seeds, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid
+    _, tuned = tune_expert(
+        env_opts, train_seeds, val, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid
     )
-    best = max(grid_train, key=rank_key)
-    tuned_pol = expert_from_params(sc, front_params(best))
-    tuned_pol.env_action = "torque"
-    tuned = {
-        **{k: best[k] for k in ("law", "k", "position_gain", "spec", "law_params")},
-        "train": {k: best[k] for k in METRICS},
-        "validation": run_episodes(tuned_pol, val, env_opts).summary(),
-    }
-    print(f"tuned expert: {best['spec']} ({time.time() - t0:.0f} s)", flush=True)
-    return grid_train, best, tuned
+    grid_train = tuned.pop("grid")
+    tuned["train"] = {k: tuned["train"][k] for k in METRICS}
+    print(f"tuned expert: {tuned['spec']} ({time.time() - t0:.0f} s)", flush=True)
+    return grid_train, tuned
 
 
 def _baseline_rows(
@@ -605,7 +599,7 @@ def _target_lines(
 
 def _grid_lines(grid: list[dict[str, Any]]) -> list[str]:
     """The analytic grid on the test seeds, marking the points on the front."""
-    extra = sorted({key for r in grid for key in r.get("law_params", {})})
+    extra = _law_param_names(grid)
     cols = "".join(f" {key} |" for key in extra)
     lines = [
         "",
@@ -694,12 +688,10 @@ def report(
     train_seeds = split_seeds("train", tune_episodes, offset=900_000)
     val = split_seeds("validation", tune_episodes, offset=900_000)
     sc = make_core({**env_opts, "action": "torque"}, 1)
-    grid_train, best, tuned = _tune_expert(
-        env_opts, sc, train_seeds, val, k_grid, gain_grid, t0, law_grid
-    )
+    grid_train, tuned = _tune_expert(env_opts, train_seeds, val, k_grid, gain_grid, t0, law_grid)
     print(f"analytic front on {episodes} test seeds ...", flush=True)
     grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid)
-    tuned["test"] = next(r for r in grid if r["spec"] == best["spec"])
+    tuned["test"] = next(r for r in grid if r["spec"] == tuned["spec"])
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
     analytic = _analytic_rows(rows)  # baselines given by an expert spec: their margin too
     for summary in analytic.values():
