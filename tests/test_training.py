@@ -444,6 +444,27 @@ def test_front_figure_draws_a_one_run_group_once_and_a_group_with_its_mean():
     ]
 
 
+def test_front_line_falls_in_time_as_energy_rises():
+    """A grid point that stays on the (success, time, energy) front by its higher success alone
+    keeps its marker but is not on the drawn time-energy staircase."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from training.report import _draw_grid
+
+    pt = lambda s, e, t: {"law": "control2", "success_rate": s, "energy_mean": e,  # noqa: E731
+                          "time_to_eps_mean": t}  # fmt: skip
+    grid = [pt(0.9, 1.0, 5.0), pt(1.0, 2.0, 6.0), pt(0.9, 3.0, 3.0), pt(0.9, 4.0, 4.0)]
+    fig, ax = plt.subplots()
+    _draw_grid(ax, grid, min_success=0.9)
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("front")]
+    plt.close(fig)
+    assert list(line.get_xdata()) == [1.0, 3.0]  # (2, 6) and (4, 4) are off the staircase
+    assert list(line.get_ydata()) == [5.0, 3.0]
+
+
 def test_validation_does_not_change_what_training_draws(tmp_path):
     """The stochastic validation samples from torch's generator; training (rollouts,
     minibatches) draws the same numbers whether validation runs 1 or 3 episodes."""

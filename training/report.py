@@ -181,8 +181,9 @@ def _law_param_names(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
-    """Every grid point that reached ε (marker by law, colour by success) and the front of the
-    points with success ≥ ``min_success``; returns the last scatter (for the colour bar)."""
+    """Every grid point that reached ε (marker by law, colour by success) and the time-energy
+    front of the points with success ≥ ``min_success`` (a staircase: time falls as energy
+    rises); returns the last scatter (for the colour bar)."""
     markers = {"control1": "o", "control2": "s", "control3": "^"}
     ok = [r for r in grid if np.isfinite(r["time_to_eps_mean"])]
     sc = None
@@ -203,7 +204,14 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
             label=f"{law} grid ({dims})",
             zorder=2,
         )
-    front = pareto(grid, min_success=min_success)
+    # the time-energy staircase of the points with success ≥ min_success: a point that stays
+    # on the three-way front (success, time, energy) by its higher success alone would make
+    # the line climb in time, so it is left to its marker
+    front, best = [], np.inf
+    for r in pareto(grid, min_success=min_success):  # sorted by energy
+        if r["time_to_eps_mean"] < best:
+            front.append(r)
+            best = r["time_to_eps_mean"]
     if front:
         ax.step(
             [r["energy_mean"] for r in front],
