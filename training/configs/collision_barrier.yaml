@@ -23,6 +23,9 @@ env:
 ppo:
   target_kl: 0.02
   log_std_init: -3.5
+  log_std_final: null
+  use_sde: false
+  sde_sample_freq: -1
 timesteps: 20000000
 eval_episodes: 32
 select: margin

@@ -5,9 +5,12 @@
 # from the law. Fast shape (issue 14): 64x64 tanh nets, 64 envs x 8 agents, n_steps 128,
 # batch 8192, 4 epochs; observation normalization saved with the model; gamma 0.995 (a ~10 s
 # horizon of a 40 s episode); deterministic and stochastic validation at every eval step.
-# Selection by the margin against the analytic front on 64 validation episodes (16 were too
-# noisy to keep a checkpoint that holds on the test seeds), 40 M agent-steps, and an effort
-# weight of 0.05 (0.01 made energy almost free: the margin is a min over time AND energy).
+# Exploration: gSDE (noise resampled every 4 steps) whose log sigma falls from -1 to -4 over the
+# run, wide enough at the start to find gain schedules and fine at the end. Reward: time and
+# energy only (x0_log, success, effort 5; no linear distance terms), the two axes of the
+# analytic front. Selection by the margin against that front on 64 validation episodes,
+# 40 M agent-steps or 14 min. The previous default (plain Gaussian, learned sigma, the
+# distance-and-effort reward) is training/configs/fixed_gains.yaml.
 algo: ppo
 bc_episodes: 0
 dagger_rounds: 0
@@ -26,7 +29,7 @@ env:
   max_cycles: 800        # 40 s episodes
   tau_max: 20.0
   eps: 0.05
-  reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
+  reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
 normalize: {obs: true, reward: false, clip_obs: 10.0}
 ppo:
@@ -44,9 +47,10 @@ ppo:
   max_grad_norm: 0.5
   net_arch: [64, 64]
   activation: tanh
-  log_std_init: -0.5
-  use_sde: false
-  sde_sample_freq: -1
+  log_std_init: -1.0     # gSDE's log sigma at the start ...
+  log_std_final: -4.0    # ... falling linearly to this by the end (not learned)
+  use_sde: true
+  sde_sample_freq: 4
 sac:
   learning_rate: 0.0003
   buffer_size: 1000000

@@ -4,6 +4,7 @@
 # and at k = 3, gain 8 within. That schedule alone beats the constant-gain front (README); the
 # policy scales the schedule's gains per agent (k = k_i·2^a0, g = g_i·2^a1), so a = 0 is it.
 env:
+  reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
   action:
     type: gains
     law: control2
@@ -12,3 +13,4 @@ env:
     k_range: 2.0
     gain_range: 2.0
     schedule: {far_k: 2.0, far_gain: 1.0, threshold: 1.0}
+ppo: {log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's exploration before it became gSDE

@@ -24,6 +24,9 @@ ppo:
   net_arch: [256, 256]
   activation: relu
   log_std_init: -3.0
+  log_std_final: null
+  use_sde: false
+  sde_sample_freq: -1
 # Pinned to what this config's README results were trained with (the default moved on):
 eval_episodes: 16
 select: time

@@ -17,3 +17,4 @@ ppo:
   use_sde: true
   sde_sample_freq: 4
   log_std_init: -2.0
+  log_std_final: null

@@ -57,6 +57,7 @@ ppo:
   - 64
   activation: tanh
   log_std_init: -0.5
+  log_std_final: null  # added when the default's sigma schedule changed (written before the key existed)
   use_sde: false
   sde_sample_freq: -1
 sac:
