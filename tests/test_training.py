@@ -465,9 +465,19 @@ def test_front_line_falls_in_time_as_energy_rises():
     assert list(line.get_ydata()) == [5.0, 3.0]
 
 
-def test_validation_does_not_change_what_training_draws(tmp_path):
+@pytest.mark.parametrize(
+    "exploration",
+    [
+        {"use_sde": False, "sde_sample_freq": -1, "log_std_init": -0.5, "log_std_final": None},
+        {"use_sde": True, "sde_sample_freq": 4, "log_std_init": -1.0, "log_std_final": -4.0},
+    ],
+    ids=["gaussian-learned-sigma", "gsde-sigma-schedule"],
+)
+def test_validation_does_not_change_what_training_draws(tmp_path, exploration):
     """The stochastic validation samples from torch's generator; training (rollouts,
-    minibatches) draws the same numbers whether validation runs 1 or 3 episodes."""
+    minibatches, gSDE's noise matrices) draws the same numbers whether validation runs 1 or 3
+    episodes. Without a time limit: with one, a σ schedule follows the clock (README), and
+    validation time is on it."""
     import torch as th
     from stable_baselines3 import PPO
 
@@ -475,8 +485,10 @@ def test_validation_does_not_change_what_training_draws(tmp_path):
     params = []
     for n in (1, 3):
         out = tmp_path / f"v{n}"
-        train(_cfg(env=env, bc_episodes=0, timesteps=2048, eval_every=256, eval_episodes=n), out,
-              seed=0, progress=False)  # fmt: skip
+        cfg = _cfg(env=env, bc_episodes=0, timesteps=2048, eval_every=256, eval_episodes=n,
+                   time_limit_s=None)  # fmt: skip
+        cfg["ppo"] = {**cfg["ppo"], **exploration}
+        train(cfg, out, seed=0, progress=False)
         params.append(
             th.nn.utils.parameters_to_vector(PPO.load(out / "model.zip").policy.parameters())
         )

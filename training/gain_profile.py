@@ -7,7 +7,7 @@ position gain ``g_i`` per bin: a learned schedule shows gains that move with the
 constant-gain law one row of the same numbers. Run::
 
     python -m training.gain_profile --config training/configs/default.yaml \
-        --policy docs/results/models/fixed-gains --episodes 16
+        --policy docs/results/models/fixed-wide-sigma --episodes 16
 
 ``--timeline`` prints instead, for any policy, the share of its energy spent by t and the
 median largest distance to X₀ and pair spread at t.

@@ -4,8 +4,8 @@ training seeds, validated on validation seeds), baselines and learned rows on th
 seeds (mean ± std over training seeds), the 20 % target test, the front figure and the
 learning curves.
 
-``python -m training.report --config training/configs/default.yaml --group gains
-runs/fixed-gains-s0 runs/fixed-gains-s1 --episodes 50 --out docs/results/fixed``
+``python -m training.report --config training/configs/default.yaml --group wide-sigma
+runs/fixed-wide-s0 runs/fixed-wide-s1 --episodes 50 --out docs/results/fixed-wide-sigma``
 
 Policies in ``--baselines`` take the spec of ``baselines.evaluate`` (``expert``,
 ``expert:law=control2,k=2,position_gain=4``, ``zero``, ``random``, a model folder).

@@ -1,6 +1,6 @@
 """Train a parameter-shared policy with stable-baselines3 against the analytic laws.
 
-``python -m training.train --seed 0 --out runs/fixed-gains-s0`` (the shipped default:
+``python -m training.train --seed 0 --out runs/fixed-wide-s0`` (the shipped default:
 training/configs/default.yaml; ``--config FILE``, ``--option action=residual``,
 ``--set ppo.learning_rate=1e-4`` change it)
 
