@@ -493,3 +493,22 @@ def test_validation_does_not_change_what_training_draws(tmp_path, exploration):
             th.nn.utils.parameters_to_vector(PPO.load(out / "model.zip").policy.parameters())
         )
     assert th.equal(params[0], params[1])
+
+
+def test_validation_episodes_take_eval_max_cycles(tmp_path):
+    """``eval_max_cycles`` sets the validation episodes' length (training's stays): the step-0
+    row of eval.csv is the checkpoint evaluated on episodes of that length, not the env's 40."""
+    from baselines.evaluate import run_episodes
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    cfg = _cfg(env=env, bc_episodes=0, timesteps=1024, eval_every=1024, eval_episodes=2,
+               eval_max_cycles=7)  # fmt: skip
+    train(cfg, tmp_path, seed=0, progress=False)
+    row = next(csv.DictReader(open(tmp_path / "eval.csv")))
+    assert int(row["timesteps"]) == 0
+    seeds = split_seeds("validation", 2)
+    ck = tmp_path / "checkpoints" / "model_0_steps"
+    for cycles, equal in ((7, True), (40, False)):
+        e = {**env, "max_cycles": cycles}
+        s = run_episodes(make_policy(str(ck), e), seeds, e).summary()
+        assert math.isclose(s["energy_mean"], float(row["energy_mean"]), rel_tol=1e-9) is equal

@@ -105,6 +105,9 @@ class TrainConfig:
     eval_every: int = 2_000_000
     eval_episodes: int = 16
     eval_stochastic: bool = True
+    #: validation episode length in env steps (the expert's, the front's and the checkpoints'
+    #: validation episodes); ``None`` (default): the training env's ``max_cycles``
+    eval_max_cycles: int | None = None
     time_limit_s: float | None = None
     #: torch threads for the policy's forward passes and the PPO update (the env steps on its own)
     threads: int = 1
@@ -122,6 +125,10 @@ class TrainConfig:
         for name in ("num_envs", "timesteps", "eval_every", "eval_episodes", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.eval_max_cycles is not None and self.eval_max_cycles < 1:
+            raise ValueError(
+                f"eval_max_cycles must be >= 1 env steps or null, got {self.eval_max_cycles}"
+            )
         if self.normalize.log_features is not None and (self.algo != "ppo" or self.bc_episodes):
             raise ValueError(
                 "normalize.log_features is built for PPO without imitation (algo: ppo, "
@@ -232,6 +239,15 @@ def _merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
         else:
             out[k] = v
     return out
+
+
+def validation_env(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The env options of a run's validation episodes: the training env's, with ``max_cycles``
+    set to ``eval_max_cycles`` where the config has one."""
+    env = dict(cfg.get("env") or {})
+    if cfg.get("eval_max_cycles") is not None:
+        env["max_cycles"] = cfg["eval_max_cycles"]
+    return env
 
 
 def code_commit() -> str:

@@ -39,7 +39,7 @@ from baselines.evaluate import (
 from setagg_env.formatting import fmt, json_clean
 from training.config import code_commit
 
-from .config import load_config
+from .config import load_config, validation_env
 
 METRICS = [k for k, _ in COLUMNS] + ["clipped_frac"]
 
@@ -532,7 +532,7 @@ def _curve_figure(
         # the expert line is the runs' own validation: their env (episode length, dt) and seeds
         cfgs = {n: _run_config(rs[0]) for n, rs in curve_groups.items()}
         cfg0 = next(iter(cfgs.values()))
-        v_env = cfg0.get("env", env_opts)
+        v_env = validation_env(cfg0) if cfg0.get("env") else env_opts
         v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
         v_exp = run_episodes(make_policy("expert", v_env), v_seeds, v_env).summary()
         counts = {n: int(c.get("eval_episodes", 16)) for n, c in cfgs.items()}
@@ -543,9 +543,8 @@ def _curve_figure(
             )
 
         def episodes(c: dict[str, Any]) -> dict[str, Any]:  # what the expert's metrics read
-            return {
-                k: v for k, v in c.get("env", env_opts).items() if k not in ("action", "reward")
-            }
+            e = validation_env(c) if c.get("env") else env_opts
+            return {k: v for k, v in e.items() if k not in ("action", "reward")}
 
         if len(set(counts.values())) > 1 or any(
             episodes(c) != episodes(cfg0) for c in cfgs.values()

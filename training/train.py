@@ -30,7 +30,7 @@ from setagg_env.envs.vec_env import SetAggVecEnv
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
 
-from .config import load_config, schema_defaults
+from .config import load_config, schema_defaults, validation_env
 
 
 def linear_schedule(value: float):
@@ -217,7 +217,7 @@ def _rng_kept() -> Iterator[None]:
 def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
-    env_opts = cfg["env"]
+    env_opts = validation_env(cfg)
     seeds = split_seeds("validation", cfg["eval_episodes"])
     every = max(1, cfg["eval_every"] // n_slots)
     limit = cfg.get("time_limit_s")
