@@ -133,6 +133,7 @@ def test_residual_expert_on_another_law_reproduces_it():
     [
         ("gain", r"action.type must be one of \['torque', 'gains', 'residual'\]"),
         (3, "action must be one of"),
+        ({"gain_range": 8.0}, "has no 'type': an action option replaces the whole action"),
         ({"type": "gains", "kk": 2}, r"action: unknown key\(s\) \['kk'\]"),
         ({"type": "gains", "k": -1}, "action.k must be finite and > 0"),
         ({"type": "gains", "k": "2"}, "action.k must be a number"),

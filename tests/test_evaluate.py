@@ -75,6 +75,7 @@ def test_front_grid_and_expert_spec_on_the_command_line(tmp_path, capsys):
         (["--policy", "zero:k=1"], "takes no parameters"),
         (["--option", "dt=[1,"], "not valid YAML"),
         (["--option", "action.type=gain"], "action.type must be one of"),
+        (["--option", "action.gain_range=8"], "an action option replaces the whole action"),
     ],
 )
 def test_bad_cli_input_is_refused_naming_it(argv, match, capsys, tmp_path):

@@ -251,6 +251,13 @@ def make_action_map(spec: Any, scenario: Any = None) -> ActionMap:
             f"action must be one of {list(ACTION_MAPS)} or a dict with 'type', got {spec!r}"
         )
     kind = spec.get("type")
+    if kind is None and spec:
+        raise ValueError(
+            f"action {spec!r} has no 'type': an action option replaces the whole action (a "
+            "dotted --option action.KEY=V is not merged with the config's), so give all of it, "
+            'e.g. --option "action={type: gains, law: control2, k: 2.0, position_gain: 2.0, '
+            'gain_range: 8.0}"'
+        )
     if kind not in ACTION_MAPS:
         raise ValueError(f"action.type must be one of {list(ACTION_MAPS)}, got {kind!r}")
     unknown = sorted(set(spec) - _KEYS[kind])
