@@ -258,6 +258,27 @@ def test_divergence_ends_the_episode_with_a_flag_never_nan():
     assert info["diverged"].tolist() == [False, True] and term[1] and not term[0]
 
 
+def test_divergence_pays_the_rest_of_the_episode_at_reward_diverged():
+    """``reward.diverged = w``: the env that diverges on step s pays ``w·dt·(max_cycles − s)`` per
+    agent on that step (``info["r_diverged"]``), the other env and ``w = 0`` nothing."""
+    rewards, infos = [], []
+    for w in (0.0, 7.0):
+        b = BatchCore(scenario="fixed", num_envs=2, max_cycles=30, reward={"diverged": w})
+        b.reset(seeds=[3, 4])
+        b.step(np.zeros((2, 8, 2)))
+        b.q[1] = 2 * b.state_bound  # finite, out of bounds: the step diverges
+        _, r, term, _, info = b.step(np.zeros((2, 8, 2)))
+        assert term.tolist() == [False, True] and np.isfinite(r).all()
+        rewards.append(r)
+        infos.append(info["r_diverged"])
+    np.testing.assert_array_equal(infos[0], 0.0)
+    np.testing.assert_array_equal(rewards[1][0], rewards[0][0])
+    np.testing.assert_allclose(rewards[1][1] - rewards[0][1], -7.0 * b.dt * (30 - 2), rtol=1e-12)
+    np.testing.assert_allclose(infos[1][1], -7.0 * b.dt * 28) and np.testing.assert_array_equal(
+        infos[1][0], 0.0
+    )
+
+
 @pytest.mark.parametrize(
     "actions, match",
     [

@@ -544,6 +544,10 @@ class BatchCore:
         obs, reward, info = self._post_step(applied.effort_action, A, min_d)
         info.update(applied.info)
         info["diverged"] = bad
+        pen = self.reward_fn.divergence(bad, self.max_cycles - self.steps, self.n)
+        info["r_diverged"] = pen
+        if self.reward_fn.weights.diverged > 0:
+            reward = reward + pen
         terminated, truncated = self.termination(bad, info["collided"], self.steps)
         return obs, reward, terminated, truncated, info
 

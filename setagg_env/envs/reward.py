@@ -33,6 +33,12 @@ class RewardWeights:
     collision: float = 10.0
     success: float = 0.0
     global_mix: float = 0.0
+    #: on the step a state diverges (leaves ``state_bound`` or goes non-finite; the episode
+    #: terminates), every agent of that env pays ``diverged·dt`` per control period left
+    #: (``max_cycles − steps``): the rest of the episode at this rate, so with a weight above the
+    #: largest per-period cost, ending an episode by diverging is never an escape from a
+    #: negative return. ``0`` (default): no penalty.
+    diverged: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -132,6 +138,13 @@ class Reward:
         *terms, rew = fe.reward_terms(d0, own, nbr, effort, n_col, success, self.dt, eps5, wv)
         rows = (*terms, rew, d0, own, min_pair_i, mt.speeds(qd))
         return self.info(rows, n_col, success, min_d_env)
+
+    def divergence(self, diverged: np.ndarray, remaining: np.ndarray, n: int) -> np.ndarray:
+        """``r_diverged`` ``(E, n)``: ``−diverged·dt·remaining`` for every agent of the envs that
+        diverged this step (:class:`RewardWeights`), 0 elsewhere."""
+        w = self.weights.diverged
+        pen = np.where(diverged, -w * self.dt * np.maximum(remaining, 0), 0.0)
+        return np.repeat(pen[:, None], n, axis=1)
 
     def info(self, rows, n_col, success, min_d_env) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(reward, info)`` from the per-agent rows (the seven terms, the reward before
