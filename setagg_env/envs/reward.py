@@ -142,9 +142,11 @@ class Reward:
     def divergence(self, diverged: np.ndarray, remaining: np.ndarray, n: int) -> np.ndarray:
         """``r_diverged`` ``(E, n)``: ``−diverged·dt·remaining`` for every agent of the envs that
         diverged this step (:class:`RewardWeights`), 0 elsewhere."""
+        pen = np.zeros((diverged.shape[0], n))
         w = self.weights.diverged
-        pen = np.where(diverged, -w * self.dt * np.maximum(remaining, 0), 0.0)
-        return np.repeat(pen[:, None], n, axis=1)
+        if w and diverged.any():
+            pen[diverged] = (-w * self.dt * np.maximum(remaining[diverged], 0))[:, None]
+        return pen
 
     def info(self, rows, n_col, success, min_d_env) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(reward, info)`` from the per-agent rows (the seven terms, the reward before
