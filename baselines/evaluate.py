@@ -424,6 +424,23 @@ def write_table(results: dict[str, dict[str, float]], out: Path, header: str) ->
     return md
 
 
+#: the per-episode columns of ``episodes.csv`` (:class:`EpisodeBatch` fields)
+EPISODE_COLUMNS = ("success", "final_dist", "time_to_eps", "diverged", "energy", "collisions")
+
+
+def write_episodes(batches: dict[str, EpisodeBatch], seeds: list[int], path: Path) -> None:
+    """``episodes.csv``: one row per policy and episode seed with :data:`EPISODE_COLUMNS`
+    (``time_to_eps`` empty where ε was not reached): which starts a policy fails on, and how."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["policy", "seed", *EPISODE_COLUMNS])
+        for name, eb in batches.items():
+            cols = [getattr(eb, c) for c in EPISODE_COLUMNS]
+            for i, s in enumerate(seeds):
+                vals = [c[i].item() for c in cols]
+                w.writerow([name, s, *("" if isinstance(v, float) and v != v else v for v in vals)])
+
+
 def plot_results(
     results: dict[str, dict[str, float]],
     batches: dict[str, EpisodeBatch],
@@ -473,7 +490,10 @@ def metrics_figure(
             ax.set_yscale("symlog", linthresh=max(1.0, np.nanmax(np.abs(vals)) * 1e-3))
         if log and fin.any():
             ax.yaxis.set_minor_formatter(plt.NullFormatter())
-        for i in np.flatnonzero(~fin):
+        zero = fin & (vals == 0)
+        if zero.all():  # a flat panel (e.g. agents that meet: pair distance 0): no ±0.05 axis
+            ax.set_ylim(0, 1 if r is None or k != "min_pair_dist" else 1.5 * r)
+        for i in np.flatnonzero(~fin | zero):
             txt = "not reached" if k == "time_to_eps_mean" else "0" if vals[i] == 0 else "n/a"
             ax.text(i, 0.5, txt, transform=ax.get_xaxis_transform(), ha="center", va="center",
                     rotation=90, fontsize=8, color="0.3")  # fmt: skip
@@ -627,6 +647,7 @@ def evaluate(
             f"randomize = {env_options.get('randomize', False)}, safety filter = {safety_filter}"
         )
         md = write_table(results, out, header)
+        write_episodes(batches, seeds, out / "episodes.csv")
         ttl = header.replace("`", "").replace(", eps = ", "\neps = ")
         plot_results(results, batches, variants[0][1], out, title=ttl, seed0=seeds[0])
         print(md)

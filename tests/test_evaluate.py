@@ -65,6 +65,26 @@ def test_front_grid_and_expert_spec_on_the_command_line(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| expert:law=control2,k=2,position_gain=4 | " in out and "| zero | 0 |" in out
     assert (tmp_path / "metrics.png").is_file() and (tmp_path / "trajectories.png").is_file()
+    # episodes.csv: one row per policy and seed, whose means are the table's
+    import csv
+    import json
+
+    import numpy as np
+
+    eps = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    table = json.loads((tmp_path / "results.json").read_text())
+    assert [(r["policy"], int(r["seed"])) for r in eps] == [
+        (p, s) for p in table for s in split_seeds("test", 2)
+    ]
+    for name, s in table.items():
+        rows = [r for r in eps if r["policy"] == name]
+        assert np.mean([float(r["final_dist"]) for r in rows]) == pytest.approx(
+            s["final_dist_mean"]
+        )
+        assert np.mean([r["success"] == "True" for r in rows]) == s["success_rate"]
+    assert all(
+        r["time_to_eps"] == "" and r["diverged"] == "False" for r in eps if r["policy"] == "zero"
+    )
 
 
 @pytest.mark.parametrize(
