@@ -274,9 +274,8 @@ def test_divergence_pays_the_rest_of_the_episode_at_reward_diverged():
     np.testing.assert_array_equal(infos[0], 0.0)
     np.testing.assert_array_equal(rewards[1][0], rewards[0][0])
     np.testing.assert_allclose(rewards[1][1] - rewards[0][1], -7.0 * b.dt * (30 - 2), rtol=1e-12)
-    np.testing.assert_allclose(infos[1][1], -7.0 * b.dt * 28) and np.testing.assert_array_equal(
-        infos[1][0], 0.0
-    )
+    np.testing.assert_allclose(infos[1][1], -7.0 * b.dt * 28)
+    np.testing.assert_array_equal(infos[1][0], 0.0)
 
 
 @pytest.mark.parametrize(
