@@ -390,9 +390,11 @@ def plan(args) -> list[dict[str, Any]]:
         for name in ("env_step", "env_step_filter"):
             specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})
     for th in threads:  # torch's update is the largest share: both thread counts
-        specs.append(
-            {"name": "train", "num_envs": 64, "threads": th, "seconds": s, "iterations": 8}
-        )
+        for cfg in args.train_config or [None]:
+            specs.append(
+                {"name": "train", "num_envs": 64, "threads": th, "seconds": s, "iterations": 8,
+                 "config": cfg}
+            )  # fmt: skip
     if args.numpy:
         for name, E in (("core-fixed", 1), ("core-fixed", 1024), ("core-collision", 64)):
             specs.append({"name": name, "num_envs": E, "threads": 1, "seconds": s})
@@ -470,11 +472,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", help="benchmark names to run")
     ap.add_argument("--numpy", action="store_true", help="also the numpy path (backend='numpy')")
     ap.add_argument("--json", metavar="PATH", help="write the records as JSON ('-' = stdout)")
+    ap.add_argument(
+        "--train-config",
+        action="append",
+        metavar="PATH",
+        help="training config of the train rows (repeatable; default: training/configs/default.yaml)",
+    )
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(child(json.loads(args.child))))
         return 0
+    for cfg in args.train_config or []:  # a bad file is refused before any measurement
+        sys.path.insert(0, str(ROOT))
+        from training.config import load_config
+
+        try:
+            load_config(cfg)
+        except (OSError, ValueError) as exc:
+            print(f"error: --train-config {cfg}: {exc}")
+            return 2
     recs = []
     for spec in plan(args):
         rec = run_child(spec)
