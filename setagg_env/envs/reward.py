@@ -71,7 +71,6 @@ class Reward:
         self.needs_spread = needs_spread
         self.compiled = compiled
         self._wv: tuple[Any, np.ndarray] = (None, np.empty(0))  # (weights, as an array)
-        self._no_penalty = np.zeros((0, 0))  # r_diverged of a step where no env diverged
 
     def dist_to_x0(self, q: np.ndarray, shift: np.ndarray | None = None) -> np.ndarray:
         """``‖q_i‖_X0`` per agent (X₀ moved by ``shift``), compiled where X₀ is a polygon."""
@@ -143,14 +142,10 @@ class Reward:
     def divergence(self, diverged: np.ndarray, remaining: np.ndarray, n: int) -> np.ndarray:
         """``r_diverged`` ``(E, n)``: ``−diverged·dt·remaining`` for every agent of the envs that
         diverged this step (:class:`RewardWeights`), 0 elsewhere."""
+        pen = np.zeros((diverged.shape[0], n))  # fresh each step, as every info array
         w = self.weights.diverged
-        if not (w and diverged.any()):  # the common step: one shared read-only zeros array
-            if self._no_penalty.shape != (diverged.shape[0], n):
-                self._no_penalty = np.zeros((diverged.shape[0], n))
-                self._no_penalty.flags.writeable = False
-            return self._no_penalty
-        pen = np.zeros((diverged.shape[0], n))
-        pen[diverged] = (-w * self.dt * np.maximum(remaining[diverged], 0))[:, None]
+        if w and diverged.any():
+            pen[diverged] = (-w * self.dt * np.maximum(remaining[diverged], 0))[:, None]
         return pen
 
     def info(self, rows, n_col, success, min_d_env) -> tuple[np.ndarray, dict[str, np.ndarray]]:
