@@ -483,10 +483,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.child:
         print(json.dumps(child(json.loads(args.child))))
         return 0
-    for cfg in args.train_config or []:  # a bad file is refused before any measurement
+    if args.train_config:  # a bad file is refused before any measurement
         sys.path.insert(0, str(ROOT))
         from training.config import load_config
-
+    for cfg in args.train_config or []:
         try:
             load_config(cfg)
         except (OSError, ValueError) as exc:

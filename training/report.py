@@ -532,7 +532,11 @@ def _curve_figure(
         # the expert line is the runs' own validation: their env (episode length, dt) and seeds
         cfgs = {n: _run_config(rs[0]) for n, rs in curve_groups.items()}
         cfg0 = next(iter(cfgs.values()))
-        v_env = validation_env(cfg0) if cfg0.get("env") else env_opts
+
+        def run_env(c: dict[str, Any]) -> dict[str, Any]:  # a run's validation env
+            return validation_env(c) if c.get("env") else env_opts
+
+        v_env = run_env(cfg0)
         v_seeds = split_seeds("validation", int(cfg0.get("eval_episodes", 16)))
         v_exp = run_episodes(make_policy("expert", v_env), v_seeds, v_env).summary()
         counts = {n: int(c.get("eval_episodes", 16)) for n, c in cfgs.items()}
@@ -543,8 +547,7 @@ def _curve_figure(
             )
 
         def episodes(c: dict[str, Any]) -> dict[str, Any]:  # what the expert's metrics read
-            e = validation_env(c) if c.get("env") else env_opts
-            return {k: v for k, v in e.items() if k not in ("action", "reward")}
+            return {k: v for k, v in run_env(c).items() if k not in ("action", "reward")}
 
         if len(set(counts.values())) > 1 or any(
             episodes(c) != episodes(cfg0) for c in cfgs.values()

@@ -546,7 +546,7 @@ class BatchCore:
         info["diverged"] = bad
         pen = self.reward_fn.divergence(bad, self.max_cycles - self.steps, self.n)
         info["r_diverged"] = pen
-        if self.reward_fn.weights.diverged and bad.any():
+        if bad.any():  # zeros unless reward.diverged > 0
             reward = reward + pen
         terminated, truncated = self.termination(bad, info["collided"], self.steps)
         return obs, reward, terminated, truncated, info
