@@ -42,6 +42,36 @@ def test_clip_flag_applied_torque_and_effort(backend):
     np.testing.assert_allclose(info["r_effort"], want, rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.parametrize("backend", ["numpy", pytest.param("numba", marks=needs_numba)])
+def test_scale_saturation_keeps_the_direction_and_flags_as_clip(backend):
+    """``saturation="scale"``: a proposal outside the box is scaled onto it (direction kept,
+    largest joint at τ_max), one inside is untouched, and the flag is the clip mode's."""
+    b, c = _core(backend=backend, saturation="scale"), _core(backend=backend)
+    a = np.zeros((2, b.n, b.m))
+    a[0, 0] = [3.0, -0.5]
+    a[1, 2] = [0.25, 1.0]
+    a[1, 1] = [-0.3, 0.2]
+    _, _, _, _, info = b.step(a)
+    _, _, _, _, ref = c.step(a)
+    np.testing.assert_array_equal(info["clipped"], ref["clipped"])
+    np.testing.assert_allclose(info["tau"][0, 0], [b.tau_max, -b.tau_max / 6.0], rtol=1e-15)
+    np.testing.assert_array_equal(info["tau"][1], ref["tau"][1])  # inside the box: the same
+    # the gains map at its highest gains: the applied torque is a positive multiple of the law's
+    g = _core(backend=backend, saturation="scale", action={"type": "gains", "law": "control2"})
+    a = np.ones((2, g.n, g.m))
+    prop = g.action_map.torque(a, g.action_context(g.adjacency()))
+    _, _, _, _, info = g.step(a)
+    peak = np.abs(prop).max(-1, keepdims=True)
+    assert (peak > g.tau_max).any() and (peak < g.tau_max).any()
+    np.testing.assert_allclose(info["tau"], prop * np.minimum(1.0, g.tau_max / peak), rtol=1e-14)
+    assert np.abs(info["tau"]).max() <= g.tau_max * (1 + 1e-15)
+
+
+def test_saturation_option_refused():
+    with pytest.raises(ValueError, match="saturation must be one of"):
+        BatchCore(scenario="fixed", saturation="tanh")
+
+
 @needs_numba
 def test_backends_agree():
     fast, plain = _core(backend="numba"), _core(backend="numpy")

@@ -512,3 +512,34 @@ def test_validation_episodes_take_eval_max_cycles(tmp_path):
         e = {**env, "max_cycles": cycles}
         s = run_episodes(make_policy(str(ck), e), seeds, e).summary()
         assert math.isclose(s["energy_mean"], float(row["energy_mean"]), rel_tol=1e-9) is equal
+
+
+def test_done_slots_only_keeps_the_episode_buffers():
+    """The model's info buffers after real rollouts (40-step episodes ending inside them) equal
+    what SB3's own ``_update_info_buffer`` makes of the same infos."""
+    from collections import deque
+
+    from stable_baselines3 import PPO
+
+    cfg = _cfg()
+    model = build_model(cfg, make_vec_env(cfg, 0), seed=0, tb=None)
+    seen = []
+    own = type(model)._update_info_buffer
+
+    def spy(self, infos, dones=None):
+        seen.append(([dict(i) for i in infos], None if dones is None else np.array(dones)))
+        own(self, infos, dones)
+
+    type(model)._update_info_buffer = spy
+    try:
+        model.learn(total_timesteps=3 * 64 * model.n_envs)
+    finally:
+        type(model)._update_info_buffer = own
+    ref = PPO.__new__(PPO)
+    n = model.ep_info_buffer.maxlen
+    ref.ep_info_buffer, ref.ep_success_buffer = deque(maxlen=n), deque(maxlen=n)
+    for infos, dones in seen:
+        PPO._update_info_buffer(ref, infos, dones)
+    assert len(ref.ep_info_buffer) == model.n_envs * 4  # 4 episodes per slot in 192 steps
+    assert list(model.ep_info_buffer) == list(ref.ep_info_buffer)
+    assert list(model.ep_success_buffer) == list(ref.ep_success_buffer)

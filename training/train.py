@@ -91,6 +91,26 @@ def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
     return venv
 
 
+def _done_slots_only(cls: type) -> type:
+    """``cls`` whose ``_update_info_buffer`` reads the infos of the slots that ended only.
+
+    SB3's reads all ``num_envs × n`` infos every step (7.5 % of a rollout of the default in
+    cProfile); ``VecMonitor`` puts ``"episode"`` in an info only when its slot ends, and SB3
+    counts ``"is_success"`` only then, so the buffers are the same
+    (``tests/test_training.py::test_done_slots_only_keeps_the_episode_buffers``)."""
+
+    import numpy as np
+
+    def _update_info_buffer(self: Any, infos: list[dict[str, Any]], dones: Any = None) -> None:
+        if dones is None:
+            return cls._update_info_buffer(self, infos, dones)
+        idx = np.flatnonzero(dones)
+        if idx.size:
+            cls._update_info_buffer(self, [infos[i] for i in idx], np.ones(idx.size, bool))
+
+    return type(cls.__name__, (cls,), {"_update_info_buffer": _update_info_buffer})
+
+
 def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     """A fresh SB3 PPO or SAC model with the config's hyperparameters."""
     from stable_baselines3 import PPO, SAC
@@ -98,7 +118,7 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     from .nets import ACTIVATIONS
 
     algo = cfg["algo"]
-    classes = {"ppo": PPO, "sac": SAC}
+    classes = {"ppo": _done_slots_only(PPO), "sac": _done_slots_only(SAC)}
     if algo not in classes:
         raise ValueError(f"algo must be ppo or sac, got {algo!r}")
     p = dict(cfg[algo])

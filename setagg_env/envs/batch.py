@@ -39,7 +39,7 @@ from ..scenarios.generator import random_graph as _random_graph  # noqa: F401 - 
 from ..scenarios.scenario import Scenario, make_scenario
 from .actions import ActionContext, ActionMap, make_action_map
 from .observation import Observation, ObsLayout
-from .pipeline import ActionPipeline, check_action
+from .pipeline import SATURATIONS, ActionPipeline, check_action
 from .reward import Reward, RewardWeights, Termination, fast_x0
 
 # --------------------------------------------------------------------------- options
@@ -64,6 +64,7 @@ class EnvConfig:
     eps: float = 0.05
     safety_radius: float | None = None
     action: Any = "torque"
+    saturation: str = "clip"
     safety_filter: Any = False
     sensed_velocity: bool = True
     backend: str = "auto"
@@ -116,6 +117,11 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
         raise ValueError(f"sensed_velocity must be a bool, got {cfg.sensed_velocity!r}")
     out["backend"] = resolve_backend(cfg.backend)
     out["action"] = make_action_map(cfg.action, sc)
+    if cfg.saturation not in SATURATIONS:
+        raise ValueError(
+            f"saturation must be one of {list(SATURATIONS)} (per-joint clipping, or each "
+            f"agent's torque scaled into the box), got {cfg.saturation!r}"
+        )
     sf = cfg.safety_filter
     if sf is not False and sf is not None and not isinstance(sf, (bool, dict)):
         raise ValueError(
@@ -387,7 +393,8 @@ class BatchCore:
                 option, model=self.model, tau_max=self.tau_max, dt=self.dt,
                 substeps=self.substeps, R=self.R, r=self.r,
             )  # fmt: skip
-        return ActionPipeline(action_map, self.tau_max, filt, fe.clip_action if compiled else None)
+        clip = fe.clip_action if compiled else None
+        return ActionPipeline(action_map, self.tau_max, filt, clip, self.config.saturation)
 
     # -- what the components hold, under the names the shells and policies read
     @property

@@ -6,10 +6,11 @@ SB3 VecEnv, RLlib):
 1. :func:`check_action` validates the policy output once (numeric, not boolean, the exact shape,
    finite) — the only action validation of the project;
 2. the :class:`~setagg_env.envs.actions.ActionMap` (``action=`` option) proposes a torque;
-3. the proposal is clipped to the torque box ``[-τ_max, τ_max]^m``; ``info["clipped"]`` flags a
-   proposal outside it (before any correction, whoever proposed it: the expert hands its raw
-   torque to the env);
-4. the safety filter (``safety_filter=`` option, :mod:`setagg_env.envs.safety`) corrects the clipped
+3. the proposal is brought into the torque box ``[-τ_max, τ_max]^m`` (:func:`saturate`: each
+   joint clipped, or with ``saturation="scale"`` each agent's torque scaled down, its direction
+   kept); ``info["clipped"]`` flags a proposal outside the box (before any correction, whoever
+   proposed it: the expert hands its raw torque to the env);
+4. the safety filter (``safety_filter=`` option, :mod:`setagg_env.envs.safety`) corrects the saturated
    proposal; ``info["filter_active"]``, ``info["filter_correction"]`` (‖Δτ‖/τ_max) and
    ``info["filter_infeasible"]`` report it;
 5. the result, inside the box, is the applied torque ``info["tau"]``, held for ``dt``; the
@@ -26,7 +27,10 @@ import numpy as np
 
 from .actions import ActionContext, ActionMap
 
-__all__ = ["ActionPipeline", "Applied", "check_action"]
+__all__ = ["SATURATIONS", "ActionPipeline", "Applied", "check_action", "saturate"]
+
+#: the ``saturation`` option's values (:func:`saturate`)
+SATURATIONS = ("clip", "scale")
 
 
 def check_action(
@@ -52,6 +56,17 @@ def check_action(
     return a
 
 
+def saturate(tau: np.ndarray, tau_max: float, mode: str = "clip") -> np.ndarray:
+    """``tau (..., m)`` brought into ``[-tau_max, tau_max]^m``: ``"clip"`` clips each joint;
+    ``"scale"`` multiplies each agent's torque by ``min(1, tau_max / max_d |tau_d|)``, so a
+    saturated torque keeps the law's direction (per-joint clipping turns it, which can make a
+    high-gain control2 run away: README "Saturation")."""
+    if mode == "clip":
+        return np.clip(tau, -tau_max, tau_max)
+    peak = np.max(np.abs(tau), axis=-1, keepdims=True)
+    return tau * (tau_max / np.maximum(peak, tau_max))
+
+
 @dataclass(slots=True)
 class Applied:
     """The pipeline's output for one control period."""
@@ -62,15 +77,24 @@ class Applied:
 
 
 class ActionPipeline:
-    """Policy output → :class:`ActionMap` → clip (flagged) → safety filter → applied torque."""
+    """Policy output → :class:`ActionMap` → saturation (flagged) → safety filter → applied torque."""
 
     def __init__(
-        self, action_map: ActionMap, tau_max: float, safety_filter: Any = None, compiled: Any = None
+        self,
+        action_map: ActionMap,
+        tau_max: float,
+        safety_filter: Any = None,
+        compiled: Any = None,
+        saturation: str = "clip",
     ) -> None:
+        if saturation not in SATURATIONS:
+            raise ValueError(f"saturation must be one of {list(SATURATIONS)}, got {saturation!r}")
         self.action_map = action_map
         self.tau_max = float(tau_max)
         self.safety_filter = safety_filter
-        self._clip = compiled  # ``_fast_env.clip_action`` (the torque map's compiled path) or None
+        self.saturation = saturation
+        # ``_fast_env.clip_action`` (the torque map's compiled path, per-joint clipping) or None
+        self._clip = compiled if saturation == "clip" else None
 
     def __call__(
         self, a: np.ndarray, q: np.ndarray, qd: np.ndarray, context: Callable[[], ActionContext]
@@ -84,14 +108,14 @@ class ActionPipeline:
             clipped = np.empty(shape, dtype=bool)
             self._clip(a, tm, u, tau, clipped)  # u = clip(a), tau = tau_max * u, flags
         else:
-            prop = self.action_map.torque(a, context())
+            prop = self.action_map.torque(a, context()) if not self.action_map.is_torque else tm * a
             if not np.isfinite(prop).all():
                 raise ValueError(
                     f"action: the {self.action_map.name!r} map proposed a non-finite torque "
                     "(the state or the gains are out of range)"
                 )
             clipped = np.any(np.abs(prop) > tm, axis=-1)
-            tau = np.clip(prop, -tm, tm)
+            tau = saturate(prop, tm, self.saturation)
             u = tau / tm
         info: dict[str, np.ndarray] = {"clipped": clipped}
         if self.safety_filter is not None:
