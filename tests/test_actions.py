@@ -16,6 +16,7 @@ from setagg_env.envs.actions import (
     TorqueMap,
     make_action_map,
 )
+from setagg_env.kernels import env_step as fe
 
 ENV = dict(scenario="fixed", randomize={"q0_range": 5.0}, max_cycles=60)
 
@@ -76,6 +77,31 @@ def test_map_is_decentralized_and_zero_action_is_the_base_law(spec):
                 atol=1e-9,
             )
         b.step(a)
+
+
+@pytest.mark.skipif(not fe.ENABLED, reason="numba not installed")
+@pytest.mark.parametrize("scenario", ["fixed", "switching"])
+def test_compiled_control2_gains_map_is_the_numpy_path(scenario):
+    """The compiled gains map (control2 on the arm) equals the law's numpy arithmetic at the
+    same states, actions inside and beyond [-1, 1], other ranges and base gains; the env
+    takes it on the numba backend and not on numpy."""
+    spec = {"type": "gains", "law": "control2", "k": 1.5, "position_gain": 3.0,
+            "k_range": 2.5, "gain_range": 8.0}  # fmt: skip
+    b = _core(spec, scenario, randomize={"q0_range": 10.0, "set_shift": 2.0})
+    amap, rng = b.action_map, np.random.default_rng(0)
+    calls = []
+    for _ in range(12):
+        a = rng.uniform(-1.5, 1.5, b.q.shape)
+        ctx = b.action_context()
+        assert ctx.compiled and amap._compiled_control2(ctx)
+        got = amap.torque(a, ctx)
+        want = amap.law_torque(ctx, *amap.gains(a, *amap.base_gains(ctx)))
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-12 * np.abs(want).max())
+        calls.append(not np.array_equal(got, amap.law_torque(ctx)))  # the action matters
+        b.step(a)
+    assert all(calls)
+    plain = _core(spec, scenario, backend="numpy")
+    assert not plain.action_context().compiled
 
 
 def test_gains_range_is_log_scaled_around_the_base():

@@ -319,6 +319,8 @@ def test_tanh_activation_matches_torch_tanh_in_value_and_gradient():
     assert (g - (1 - ref**2)).abs().max() < 5e-7
     assert y[0] == -1 and y[-1] == 1 and g[0] == 0
     assert torch.isnan(Tanh()(torch.tensor([float("nan")]))).all()
+    with torch.no_grad():  # the rollout's path (no autograd node) gives the same values
+        assert torch.equal(Tanh()(x), y.detach())
     model = build_model(_cfg(), make_vec_env(_cfg(), 0), seed=0, tb=None)
     acts = [m for m in model.policy.modules() if isinstance(m, (Tanh, torch.nn.Tanh))]
     assert acts and all(isinstance(m, Tanh) for m in acts)

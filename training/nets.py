@@ -35,7 +35,10 @@ class Tanh(th.nn.Module):
     """Drop-in for ``torch.nn.Tanh`` (see the module docstring)."""
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        return _TanhFn.apply(x)
+        if th.is_grad_enabled() and x.requires_grad:
+            return _TanhFn.apply(x)
+        y = th.sigmoid(x * 2.0)  # the rollout's forward passes: no autograd node to build
+        return y.mul_(2.0).sub_(1.0)
 
 
 #: the config's ``activation`` names

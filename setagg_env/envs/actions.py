@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from ..kernels import env_step as fe
 from ..model import control as ctl
+from ..model.dynamics import TwoLinkArm
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,7 @@ class ActionContext:
     A: np.ndarray  # (E, n, n): current adjacency
     model: Any  # the agents' LagrangianModel (M(q), Cqd(q, qd))
     tau_max: float
+    compiled: bool = False  # the env's numba backend: maps may take their compiled paths
 
 
 class ActionMap:
@@ -118,6 +121,7 @@ class GainsMap(_LawMap):
         self.position_gain = float(position_gain)
         self.k_range, self.gain_range = float(k_range), float(gain_range)
         self.schedule = schedule
+        self._theta: tuple[Any, Any] = (None, None)  # the compiled path's (model, θ (n, 3))
 
     def gains(self, a: np.ndarray, k0: Any = None, g0: Any = None) -> tuple[np.ndarray, Any]:
         """``(k, g)`` per agent, each ``(E, n, 1)``, from actions ``(E, n, m)`` (clipped to
@@ -130,8 +134,29 @@ class GainsMap(_LawMap):
         return k, g
 
     def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
+        if ctx.compiled and self._compiled_control2(ctx):
+            out = np.empty_like(ctx.q)
+            n = ctx.q.shape[1]
+            model, theta = self._theta
+            if model is not ctx.model or theta.shape[0] != n:  # θ per agent (n, 3), once
+                theta = np.ascontiguousarray(np.broadcast_to(ctx.model.theta, (n, 3)))
+                self._theta = ctx.model, theta
+            fe.gains_control2_arm(
+                a, ctx.q, ctx.qd, ctx.offset, ctx.A, theta,
+                self.k, self.position_gain, self.k_range, self.gain_range, out,
+            )  # fmt: skip
+            return out
         k, g = self.gains(a, *self.base_gains(ctx))
         return self.law_torque(ctx, k, g)
+
+    def _compiled_control2(self, ctx: ActionContext) -> bool:
+        """control2 on the two-link arm without a schedule: one compiled pass
+        (:func:`~setagg_env.kernels.env_step.gains_control2_arm`, the numpy path to rounding)."""
+        return (
+            self.schedule is None
+            and type(self.law) is ctl.ModelBased
+            and isinstance(ctx.model, TwoLinkArm)
+        )
 
     def describe(self) -> dict[str, Any]:
         return {

@@ -643,6 +643,7 @@ class BatchCore:
             A=self.adjacency() if A is None else A,
             model=self.model,
             tau_max=self.tau_max,
+            compiled=self._fast_env,
         )
 
     def dist_to_x0(self, q: np.ndarray) -> np.ndarray:

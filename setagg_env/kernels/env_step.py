@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model import dynamics as _dy
 from ..sets import edge_cross, segment_param  # the polygon primitives (one implementation)
 from . import rk4 as _fast
 
@@ -249,6 +250,38 @@ if ENABLED:
                     a_out[e, i, d] = y
                     tau[e, i, d] = tau_max * y
                 clipped[e, i] = c
+
+    _control2_arm = numba.njit(**_opts)(_dy.arm_control2_cs)
+
+    @numba.njit(**_opts)
+    def gains_control2_arm(a, q, qd, off, A, theta, k0, g0, k_range, gain_range, out):
+        """The ``"gains"`` map around control2 on the two-link arm in one pass:
+        ``k = k0·k_range^a₀``, ``g = g0·gain_range^a₁`` (``a`` clipped to [−1, 1]; ``g0`` with
+        ``m = 1``), ``w = k q̇ + g(offset + deg·q_i − Σ_j a_ij q_j)`` and
+        ``out = C q̇ − M w`` (:func:`~setagg_env.model.dynamics.arm_control2_cs`); ``theta (n, 3)``.
+        The numpy path (``GainsMap.gains``, ``ModelBased.from_terms_gains``) to rounding."""
+        E, n, m = q.shape
+        for e in range(E):
+            for i in range(n):
+                k = k0 * k_range ** min(max(a[e, i, 0], -1.0), 1.0)
+                g = g0
+                if a.shape[2] > 1:
+                    g = g0 * gain_range ** min(max(a[e, i, 1], -1.0), 1.0)
+                deg = 0.0
+                sx = 0.0
+                sy = 0.0
+                for j in range(n):
+                    w = A[e, i, j]
+                    deg += w
+                    sx += w * q[e, j, 0]
+                    sy += w * q[e, j, 1]
+                vx, vy = qd[e, i, 0], qd[e, i, 1]
+                wx = k * vx + g * (off[e, i, 0] + (deg * q[e, i, 0] - sx))
+                wy = k * vy + g * (off[e, i, 1] + (deg * q[e, i, 1] - sy))
+                qy = q[e, i, 1]
+                out[e, i, 0], out[e, i, 1] = _control2_arm(
+                    theta[i, 0], theta[i, 1], theta[i, 2], np.cos(qy), np.sin(qy), vx, vy, wx, wy
+                )
 
     @numba.njit(**_opts)
     def out_of_bounds(q, qd, bound, bad):

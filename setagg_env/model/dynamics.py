@@ -88,6 +88,20 @@ def arm_qdd_cs(t1, t2, t3, c, s, vx, vy, tx, ty):
     return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
 
 
+def arm_control2_cs(t1, t2, t3, c, s, vx, vy, wx, wy):
+    """control2's torque ``C q̇ − M w`` of the two-link arm, elementwise, from ``c = cos q_y``,
+    ``s = sin q_y``, ``q̇ = (vx, vy)`` and ``w = k q̇ + g(offset + disagreement)`` (the same
+    entries as :func:`arm_qdd_cs`; on scalars by the compiled gains map,
+    :func:`setagg_env.kernels.env_step.gains_control2_arm`, tested equal to
+    ``ModelBased.from_terms_gains`` with :meth:`TwoLinkArm.M` and :meth:`TwoLinkArm.Cqd`).
+    Returns ``(τ_x, τ_y)``."""
+    m11 = t1 + 2 * t2 * c
+    m12 = t3 + t2 * c
+    m22 = t3
+    h = t2 * s
+    return -h * (2 * vx * vy + vy * vy) - (m11 * wx + m12 * wy), h * vx * vx - (m12 * wx + m22 * wy)
+
+
 def arm_qdd(t1, t2, t3, qy, vx, vy, tx, ty):
     """:func:`arm_qdd_cs` at the joint angle ``q_y`` (arrays or scalars)."""
     return arm_qdd_cs(t1, t2, t3, np.cos(qy), np.sin(qy), vx, vy, tx, ty)
