@@ -545,3 +545,20 @@ def test_done_slots_only_keeps_the_episode_buffers():
     assert len(ref.ep_info_buffer) == model.n_envs * 4  # 4 episodes per slot in 192 steps
     assert list(model.ep_info_buffer) == list(ref.ep_info_buffer)
     assert list(model.ep_success_buffer) == list(ref.ep_success_buffer)
+
+
+def test_report_option_sets_an_env_option_and_names_it(tmp_path, capsys):
+    """``training.report --option saturation=scale``: the report's env takes it (its table
+    names it); a bad value is refused with the option's message before any work."""
+    from training.report import main as report_main
+
+    run = tmp_path / "m"
+    train(_cfg(bc_episodes=0, timesteps=1024), run, progress=False)
+    args = ["--group", "g", str(run), "--episodes", "2", "--tune-episodes", "2",
+            "--baselines", "expert", "--k-grid", "1", "--gain-grid", "1"]  # fmt: skip
+    assert report_main([*args, "--option", "saturation=bogus", "--out", str(tmp_path / "b")]) == 2
+    assert "saturation must be one of" in capsys.readouterr().out
+    assert not (tmp_path / "b").exists()
+    assert report_main([*args, "--option", "saturation=scale", "--out", str(tmp_path / "r")]) == 0
+    table = json.loads((tmp_path / "r" / "table.json").read_text())
+    assert table["config"] == "--option saturation=scale"

@@ -37,6 +37,7 @@ from baselines.evaluate import (
     tune_expert,
 )
 from setagg_env.formatting import fmt, json_clean
+from setagg_env.options import merge_env, parse_options
 from training.config import code_commit
 
 from .config import load_config, validation_env
@@ -846,6 +847,13 @@ def main(argv: list[str] | None = None) -> int:
         help="a law parameter the front also runs over, e.g. R=0.5,0.75,1,2 (control3's barrier "
         "radius; repeatable; default: the scenario's)",
     )
+    ap.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        help="env option key=value (YAML value) over the config's, repeatable "
+        "(e.g. saturation=scale)",
+    )
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
     ap.add_argument(
         "--checkpoints",
@@ -875,6 +883,8 @@ def main(argv: list[str] | None = None) -> int:
             env_opts = model_config(run_model(next(iter(groups.values()))[0], args.model))["env"]
         else:
             env_opts = load_config()["env"]
+        env_opts = merge_env(env_opts, parse_options(args.option))
+        config_name = " ".join([args.config or ""] + [f"--option {o}" for o in args.option])
         report(
             env_opts,
             groups,
@@ -885,7 +895,7 @@ def main(argv: list[str] | None = None) -> int:
             args.model,
             k_grid=args.k_grid,
             gain_grid=args.gain_grid,
-            config_name=args.config or "",
+            config_name=config_name.strip(),
             seed=args.seed,
             checkpoints=args.checkpoints,
             law_grid=dict(args.law_grid) or None,

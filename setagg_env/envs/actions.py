@@ -2,8 +2,9 @@
 
 An :class:`ActionMap` turns each agent's policy output ``a (E, n, m)`` into a *proposed* torque
 ``(E, n, m)``, unclipped; the env's action pipeline (``batch.BatchCore.step``) then applies the
-safety filter (if any), clips to the torque box ``[-tau_max, tau_max]^m`` (flagging proposals
-outside it in ``info["clipped"]``) and holds the result for ``dt``.
+safety filter (if any), brings it into the torque box ``[-tau_max, tau_max]^m`` (the
+``saturation`` option: per-joint clip, or per-agent scaling; flagging proposals outside it in
+``info["clipped"]``) and holds the result for ``dt``.
 
 Every map is decentralized: agent i's torque uses only its own data and its neighbours' (the
 same quantities as its observation), so a map computed from the full state equals the map

@@ -1,0 +1,18 @@
+# The default (randomized `fixed`, gains around control2 k = 2, g = 2, gSDE with log sigma
+# -1 -> -4, the time-and-energy reward) in a faster shape: 32x32 nets and 2 epochs per update
+# instead of 64x64 and 4. End to end 2.0x / 2.0x the default's agent-steps/s (1 / 2 torch
+# threads; README "Throughput of end-to-end training"), but it learns less reliably: 2 of 3
+# seeds meet the target (README "A faster shape").
+env:
+  scenario: fixed
+  randomize: {q0_range: 10.0, set_shift: 2.0}
+  max_cycles: 800
+  reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
+  action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
+ppo:
+  net_arch: [32, 32]
+  n_epochs: 2
+  use_sde: true
+  sde_sample_freq: 4
+  log_std_init: -1.0
+  log_std_final: -4.0
