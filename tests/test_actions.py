@@ -100,6 +100,17 @@ def test_compiled_control2_gains_map_is_the_numpy_path(scenario):
         calls.append(not np.array_equal(got, amap.law_torque(ctx)))  # the action matters
         b.step(a)
     assert all(calls)
+    from dataclasses import replace
+
+    from setagg_env.model.dynamics import TwoLinkArm
+
+    theta = ctx.model.theta * np.linspace(0.8, 1.2, b.n)[:, None]  # one θ per agent (n, 3)
+    ctx = replace(b.action_context(), model=TwoLinkArm(theta))
+    a = rng.uniform(-1.5, 1.5, b.q.shape)
+    want = amap.law_torque(ctx, *amap.gains(a, *amap.base_gains(ctx)))
+    np.testing.assert_allclose(
+        amap.torque(a, ctx), want, rtol=1e-13, atol=1e-12 * np.abs(want).max()
+    )
     plain = _core(spec, scenario, backend="numpy")
     assert not plain.action_context().compiled
 

@@ -15,13 +15,17 @@ from typing import Any
 import torch as th
 
 
+def _tanh(x: th.Tensor) -> th.Tensor:
+    """y = 2σ(2x) − 1."""
+    return th.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+
+
 class _TanhFn(th.autograd.Function):
     """y = 2σ(2x) − 1, dy/dx = 1 − y² (the gradient reads the saved output only)."""
 
     @staticmethod
     def forward(ctx: Any, x: th.Tensor) -> th.Tensor:
-        y = th.sigmoid(x * 2.0)
-        y.mul_(2.0).sub_(1.0)
+        y = _tanh(x)
         ctx.save_for_backward(y)
         return y
 
@@ -37,8 +41,7 @@ class Tanh(th.nn.Module):
     def forward(self, x: th.Tensor) -> th.Tensor:
         if th.is_grad_enabled() and x.requires_grad:
             return _TanhFn.apply(x)
-        y = th.sigmoid(x * 2.0)  # the rollout's forward passes: no autograd node to build
-        return y.mul_(2.0).sub_(1.0)
+        return _tanh(x)  # the rollout's forward passes: no autograd node to build
 
 
 #: the config's ``activation`` names

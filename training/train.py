@@ -91,6 +91,7 @@ def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
     return venv
 
 
+@functools.cache
 def _done_slots_only(cls: type) -> type:
     """``cls`` whose ``_update_info_buffer`` reads the infos of the slots that ended only.
 

@@ -122,7 +122,6 @@ class GainsMap(_LawMap):
         self.position_gain = float(position_gain)
         self.k_range, self.gain_range = float(k_range), float(gain_range)
         self.schedule = schedule
-        self._theta: tuple[Any, Any] = (None, None)  # the compiled path's (model, θ (n, 3))
 
     def gains(self, a: np.ndarray, k0: Any = None, g0: Any = None) -> tuple[np.ndarray, Any]:
         """``(k, g)`` per agent, each ``(E, n, 1)``, from actions ``(E, n, m)`` (clipped to
@@ -137,13 +136,8 @@ class GainsMap(_LawMap):
     def torque(self, a: np.ndarray, ctx: ActionContext) -> np.ndarray:
         if ctx.compiled and self._compiled_control2(ctx):
             out = np.empty_like(ctx.q)
-            n = ctx.q.shape[1]
-            model, theta = self._theta
-            if model is not ctx.model or theta.shape[0] != n:  # θ per agent (n, 3), once
-                theta = np.ascontiguousarray(np.broadcast_to(ctx.model.theta, (n, 3)))
-                self._theta = ctx.model, theta
             fe.gains_control2_arm(
-                a, ctx.q, ctx.qd, ctx.offset, ctx.A, theta,
+                a, ctx.q, ctx.qd, ctx.offset, ctx.A, np.atleast_2d(ctx.model.theta),
                 self.k, self.position_gain, self.k_range, self.gain_range, out,
             )  # fmt: skip
             return out

@@ -39,7 +39,7 @@ from ..scenarios.generator import random_graph as _random_graph  # noqa: F401 - 
 from ..scenarios.scenario import Scenario, make_scenario
 from .actions import ActionContext, ActionMap, make_action_map
 from .observation import Observation, ObsLayout
-from .pipeline import SATURATIONS, ActionPipeline, check_action
+from .pipeline import ActionPipeline, check_action, check_saturation
 from .reward import Reward, RewardWeights, Termination, fast_x0
 
 # --------------------------------------------------------------------------- options
@@ -117,11 +117,7 @@ def _resolve(cfg: EnvConfig) -> dict[str, Any]:
         raise ValueError(f"sensed_velocity must be a bool, got {cfg.sensed_velocity!r}")
     out["backend"] = resolve_backend(cfg.backend)
     out["action"] = make_action_map(cfg.action, sc)
-    if cfg.saturation not in SATURATIONS:
-        raise ValueError(
-            f"saturation must be one of {list(SATURATIONS)} (per-joint clipping, or each "
-            f"agent's torque scaled into the box), got {cfg.saturation!r}"
-        )
+    check_saturation(cfg.saturation)
     sf = cfg.safety_filter
     if sf is not False and sf is not None and not isinstance(sf, (bool, dict)):
         raise ValueError(

@@ -27,7 +27,14 @@ import numpy as np
 
 from .actions import ActionContext, ActionMap
 
-__all__ = ["SATURATIONS", "ActionPipeline", "Applied", "check_action", "saturate"]
+__all__ = [
+    "SATURATIONS",
+    "ActionPipeline",
+    "Applied",
+    "check_action",
+    "check_saturation",
+    "saturate",
+]
 
 #: the ``saturation`` option's values (:func:`saturate`)
 SATURATIONS = ("clip", "scale")
@@ -54,6 +61,16 @@ def check_action(
         bad = [int(ij[0]) if len(ij) == 1 else tuple(int(x) for x in ij) for ij in idx]
         raise ValueError(f"{name} must be finite; non-finite at {rows} {bad}")
     return a
+
+
+def check_saturation(mode: Any) -> str:
+    """The ``saturation`` option, or a ``ValueError`` naming it and its values."""
+    if mode not in SATURATIONS:
+        raise ValueError(
+            f"saturation must be one of {list(SATURATIONS)} (per-joint clipping, or each "
+            f"agent's torque scaled into the box), got {mode!r}"
+        )
+    return mode
 
 
 def saturate(tau: np.ndarray, tau_max: float, mode: str = "clip") -> np.ndarray:
@@ -87,12 +104,10 @@ class ActionPipeline:
         compiled: Any = None,
         saturation: str = "clip",
     ) -> None:
-        if saturation not in SATURATIONS:
-            raise ValueError(f"saturation must be one of {list(SATURATIONS)}, got {saturation!r}")
         self.action_map = action_map
         self.tau_max = float(tau_max)
         self.safety_filter = safety_filter
-        self.saturation = saturation
+        self.saturation = check_saturation(saturation)
         # ``_fast_env.clip_action`` (the torque map's compiled path, per-joint clipping) or None
         self._clip = compiled if saturation == "clip" else None
 
@@ -108,7 +123,7 @@ class ActionPipeline:
             clipped = np.empty(shape, dtype=bool)
             self._clip(a, tm, u, tau, clipped)  # u = clip(a), tau = tau_max * u, flags
         else:
-            prop = self.action_map.torque(a, context()) if not self.action_map.is_torque else tm * a
+            prop = self.action_map.torque(a, context())
             if not np.isfinite(prop).all():
                 raise ValueError(
                     f"action: the {self.action_map.name!r} map proposed a non-finite torque "

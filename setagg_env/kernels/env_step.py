@@ -258,7 +258,8 @@ if ENABLED:
         """The ``"gains"`` map around control2 on the two-link arm in one pass:
         ``k = k0·k_range^a₀``, ``g = g0·gain_range^a₁`` (``a`` clipped to [−1, 1]; ``g0`` with
         ``m = 1``), ``w = k q̇ + g(offset + deg·q_i − Σ_j a_ij q_j)`` and
-        ``out = C q̇ − M w`` (:func:`~setagg_env.model.dynamics.arm_control2_cs`); ``theta (n, 3)``.
+        ``out = C q̇ − M w`` (:func:`~setagg_env.model.dynamics.arm_control2_cs`); ``theta``
+        ``(n, 3)`` or ``(1, 3)`` (every agent alike).
         The numpy path (``GainsMap.gains``, ``ModelBased.from_terms_gains``) to rounding."""
         E, n, m = q.shape
         for e in range(E):
@@ -279,8 +280,9 @@ if ENABLED:
                 wx = k * vx + g * (off[e, i, 0] + (deg * q[e, i, 0] - sx))
                 wy = k * vy + g * (off[e, i, 1] + (deg * q[e, i, 1] - sy))
                 qy = q[e, i, 1]
+                th = theta[i if theta.shape[0] > 1 else 0]
                 out[e, i, 0], out[e, i, 1] = _control2_arm(
-                    theta[i, 0], theta[i, 1], theta[i, 2], np.cos(qy), np.sin(qy), vx, vy, wx, wy
+                    th[0], th[1], th[2], np.cos(qy), np.sin(qy), vx, vy, wx, wy
                 )
 
     @numba.njit(**_opts)
