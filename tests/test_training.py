@@ -34,7 +34,7 @@ def _cfg(**kw):
         eval_episodes=2,
         select="time",  # the default's margin would tune a 40-point front per run
         env=env,
-        ppo=dict(n_steps=64, batch_size=256, n_epochs=1),
+        ppo=dict(n_steps=64, batch_size=256, n_epochs=1, compile=False),  # eager: no compile time
         bc_epochs=2,
     )
     cfg.update(kw)
@@ -562,3 +562,51 @@ def test_report_option_sets_an_env_option_and_names_it(tmp_path, capsys):
     assert report_main([*args, "--option", "saturation=scale", "--out", str(tmp_path / "r")]) == 0
     table = json.loads((tmp_path / "r" / "table.json").read_text())
     assert table["config"] == "--option saturation=scale"
+
+
+def test_compiled_policy_matches_eager_passes_and_refuses_without_a_compiler(monkeypatch):
+    """``ppo.compile``: the compiled rollout forward and update ``evaluate_actions`` give the eager
+    passes' values and gradients to float32 rounding, through gSDE noise resamples and a changed
+    log σ (the σ schedule's writes); without a C++ compiler the model is refused by name."""
+    import torch
+    from torch._inductor import config as inductor_config
+
+    from training.train import compile_policy
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    cfg = _cfg(env=env, bc_episodes=0)
+    cfg["ppo"] = {**cfg["ppo"], "use_sde": True, "sde_sample_freq": 4}
+    model = build_model(cfg, make_vec_env(cfg, 0), seed=0, tb=None)
+    model.learn(total_timesteps=64 * model.n_envs)  # a rollout buffer of real observations
+    pol = model.policy
+    n = pol.observation_space.shape[0]
+    obs = torch.as_tensor(model.rollout_buffer.observations.reshape(-1, n)[:128])
+    act = torch.as_tensor(model.rollout_buffer.actions.reshape(-1, pol.action_space.shape[0])[:128])
+    eager = (pol.forward, pol.evaluate_actions)
+    graphs = torch._dynamo.utils.counters["stats"]["unique_graphs"]
+    compile_policy(pol)
+    params = [p for p in pol.parameters() if p.requires_grad]
+    for log_std in (-1.0, -3.0):
+        with torch.no_grad():
+            pol.log_std.fill_(log_std)
+        pol.reset_noise(len(obs))
+        with torch.no_grad():
+            for x, y in zip(eager[0](obs), pol.forward(obs), strict=True):
+                assert (x - y).abs().max() <= 1e-6 * (1 + x.abs().max())
+        outs = [eager[1](obs, act), pol.evaluate_actions(obs, act)]
+        grads = [torch.autograd.grad(v.sum() + lp.sum(), params) for v, lp, _ in outs]
+        (v0, lp0, _), (v1, lp1, _) = outs
+        assert (v0 - v1).abs().max() <= 1e-6 * (1 + v0.abs().max())
+        assert (lp0 - lp1).abs().max() <= 1e-5 * (1 + lp0.abs().max())
+        for g0, g1 in zip(*grads, strict=True):
+            assert (g0 - g1).abs().max() <= 1e-5 * (1 + g0.abs().max())
+    # both passes ran as captured graphs (not eager: a no-op compile_policy fails here)
+    assert torch._dynamo.utils.counters["stats"]["unique_graphs"] >= graphs + 2
+    on = {**cfg, "ppo": {**cfg["ppo"], "compile": True}}
+    compiled = build_model(on, make_vec_env(cfg, 0), 0, None)
+    fns = (compiled.policy.forward, compiled.policy.evaluate_actions)
+    assert all(hasattr(f, "_torchdynamo_orig_callable") for f in fns)
+    compiled.learn(total_timesteps=2 * 64 * compiled.n_envs)  # rollouts and updates through them
+    monkeypatch.setattr(inductor_config.cpp, "cxx", (None, "/nonexistent/c++"))
+    with pytest.raises(ValueError, match="ppo.compile"):
+        build_model(on, make_vec_env(cfg, 0), 0, None)

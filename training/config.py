@@ -50,6 +50,9 @@ class PPOConfig:
     log_std_final: float | None = None
     use_sde: bool = False
     sde_sample_freq: int = -1
+    #: ``torch.compile`` the policy's rollout forward pass and the update's ``evaluate_actions``
+    #: (inductor, needs a C++ compiler: ``g++`` or ``$CXX``); same values to float32 rounding
+    compile: bool = False
 
 
 @dataclass

@@ -133,7 +133,10 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
         p.pop("log_std_final", None)  # the σ schedule is a callback: _log_std_schedule
         if not p.get("use_sde"):
             p.pop("sde_sample_freq", None)
-    return classes[algo](
+        compiled = p.pop("compile", False)
+        if compiled:
+            check_compiler()
+    model = classes[algo](
         "MlpPolicy",
         venv,
         learning_rate=linear_schedule(lr) if sched == "linear" else lr,
@@ -144,6 +147,33 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
         policy_kwargs=pk,
         **p,
     )
+    if algo == "ppo" and compiled:
+        compile_policy(model.policy)
+    return model
+
+
+def check_compiler() -> None:
+    """``ValueError`` unless torch's inductor finds a C++ compiler (``ppo.compile``)."""
+    from torch._inductor import cpp_builder, exc
+
+    try:
+        cpp_builder.get_cpp_compiler()
+    except exc.InvalidCxxCompiler:
+        raise ValueError(
+            "ppo.compile: true needs a C++ compiler for torch.compile (g++, or the one named by "
+            "$CXX); install one or set ppo.compile: false (--set ppo.compile=false)"
+        ) from None
+
+
+def compile_policy(policy: Any) -> None:
+    """``torch.compile`` the two passes PPO spends its time in: the rollout's ``forward`` and
+    the update's ``evaluate_actions`` (forward and backward). The module, its parameters and
+    what ``save`` writes are unchanged; values agree with the eager passes to float32 rounding
+    (tests/test_training.py)."""
+    import torch as th
+
+    policy.forward = th.compile(policy.forward)
+    policy.evaluate_actions = th.compile(policy.evaluate_actions)
 
 
 def _normalizer(model: Any) -> Any:
@@ -471,6 +501,9 @@ def train(
     info: dict[str, Any] = {}
     if resume:
         model = _resume_model(resume, venv)
+        if cfg["algo"] == "ppo" and cfg["ppo"]["compile"]:
+            check_compiler()
+            compile_policy(model.policy)
     else:
         model = build_model(cfg, venv, seed, tb)
         torque = (cfg["env"].get("action") or "torque") in ("torque", {"type": "torque"})

@@ -51,6 +51,7 @@ ppo:
   log_std_final: -4.0    # ... falling linearly to this by the end (not learned)
   use_sde: true
   sde_sample_freq: 4
+  compile: true          # torch.compile the rollout forward and the update (needs g++)
 sac:
   learning_rate: 0.0003
   buffer_size: 1000000
