@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from baselines.evaluate import evaluate, make_core, make_policy, split_seeds
+from baselines.evaluate import beats_front, evaluate, make_core, make_policy, split_seeds
 from baselines.policies import ExpertPolicy
+from setagg_env.formatting import json_clean
 from training.config import DEFAULT, load_config, schema_defaults
 from training.imitation import action_error, behaviour_clone, collect_demos
 from training.train import (
@@ -562,6 +563,26 @@ def test_report_option_sets_an_env_option_and_names_it(tmp_path, capsys):
     assert report_main([*args, "--option", "saturation=scale", "--out", str(tmp_path / "r")]) == 0
     table = json.loads((tmp_path / "r" / "table.json").read_text())
     assert table["config"] == "--option saturation=scale"
+    # --front-option: the same grid again under clipping, every target against the union
+    bad = [*args, "--front-option", "saturation=bogus", "--out", str(tmp_path / "fb")]
+    assert report_main(bad) == 2 and not (tmp_path / "fb").exists()
+    assert "saturation must be one of" in capsys.readouterr().out
+    both = [*args, "--option", "saturation=scale", "--front-option", "saturation=clip"]
+    assert report_main([*both, "--out", str(tmp_path / "u")]) == 0
+    union = json.loads((tmp_path / "u" / "table.json").read_text())
+    grid, n = union["grid"], len(table["grid"])
+    assert len(grid) == 2 * n and all(r["spec"].endswith("[saturation=clip]") for r in grid[n:])
+    assert [r["spec"] for r in grid[:n]] == [r["spec"] for r in table["grid"]]
+    assert any(r["energy_mean"] != q["energy_mean"] for r, q in zip(grid, grid[n:], strict=False))
+
+    def num(r):  # JSON's null back to NaN
+        return {k: float("nan") if v is None else v for k, v in r.items()}
+
+    grid = [num(r) for r in grid]
+    (row,) = [num(r) for r in union["rows"]["learned: g"]]
+    assert union["targets"]["g"][0] == json_clean(beats_front(row, grid))
+    assert union["targets"]["g"][0]["factor"] <= beats_front(row, grid[:n])["factor"]
+    assert "--front-option saturation=clip" in union["config"]
 
 
 def test_compiled_policy_matches_eager_passes_and_refuses_without_a_compiler(monkeypatch):

@@ -188,23 +188,28 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     markers = {"control1": "o", "control2": "s", "control3": "^"}
     ok = [r for r in grid if np.isfinite(r["time_to_eps_mean"])]
     sc = None
+    # a second front (report's front_options): the same markers, smaller, with a red edge
+    fronts = sorted({opt_str(r.get("front_options") or {}) for r in ok})
     for law in sorted({r["law"] for r in ok}):
-        rs = [r for r in ok if r["law"] == law]
-        dims = " × ".join(["k", "position gain", *_law_param_names(rs)])
-        sc = ax.scatter(
-            [r["energy_mean"] for r in rs],
-            [r["time_to_eps_mean"] for r in rs],
-            c=[r["success_rate"] for r in rs],
-            cmap="viridis",
-            vmin=0,
-            vmax=1,
-            marker=markers.get(law, "o"),
-            s=36,
-            edgecolors="k",
-            linewidths=0.4,
-            label=f"{law} grid ({dims})",
-            zorder=2,
-        )
+        for fo in fronts:
+            rs = [r for r in ok if r["law"] == law and opt_str(r.get("front_options") or {}) == fo]
+            if not rs:
+                continue
+            dims = " × ".join(["k", "position gain", *_law_param_names(rs)])
+            sc = ax.scatter(
+                [r["energy_mean"] for r in rs],
+                [r["time_to_eps_mean"] for r in rs],
+                c=[r["success_rate"] for r in rs],
+                cmap="viridis",
+                vmin=0,
+                vmax=1,
+                marker=markers.get(law, "o"),
+                s=24 if fo else 36,
+                edgecolors="tab:red" if fo else "k",
+                linewidths=1.0 if fo else 0.4,
+                label=f"{law} grid ({dims})" + (f" under {fo}" if fo else ""),
+                zorder=2,
+            )
     # the time-energy staircase of the points with success ≥ min_success: a point that stays
     # on the three-way front (success, time, energy) by its higher success alone would make
     # the line climb in time, so it is left to its marker
@@ -221,7 +226,8 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
             color="0.3",
             lw=1.2,
             zorder=1,
-            label=f"front (success ≥ {min_success:.2f})",
+            label=f"front (success ≥ {min_success:.2f})"
+            + (" of both grids" if len(fronts) > 1 else ""),
         )
     return sc
 
@@ -682,11 +688,14 @@ def report(
     seed: int = 0,
     checkpoints: bool = False,
     law_grid: dict[str, Any] | None = None,
+    front_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Every table and figure of one scenario into ``out``; returns the results dict.
     ``seed``: offset into the test split (the same for every policy and grid point);
     ``checkpoints``: also every checkpoint of every run on the test seeds (``checkpoints.csv``,
-    ``checkpoints.png``); ``law_grid``: more law parameters for the front (``{"R": (0.5, 2)}``)."""
+    ``checkpoints.png``); ``law_grid``: more law parameters for the front (``{"R": (0.5, 2)}``);
+    ``front_options``: env options (over ``env_opts``) of a second run of the grid on the same
+    seeds, e.g. ``{"saturation": "clip"}``: every target is then against the union of both."""
     t0 = time.time()
     from .train import checkpoint_folders
 
@@ -699,10 +708,14 @@ def report(
     train_seeds = split_seeds("train", tune_episodes, offset=900_000)
     val = split_seeds("validation", tune_episodes, offset=900_000)
     sc = make_core({**env_opts, "action": "torque"}, 1)
+    if front_options:  # refused before any work
+        make_core({**merge_env(env_opts, front_options), "action": "torque"}, 1)
     grid_train, tuned = _tune_expert(env_opts, train_seeds, val, k_grid, gain_grid, t0, law_grid)
     print(f"analytic front on {episodes} test seeds ...", flush=True)
     grid = analytic_front(env_opts, test, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid)
     tuned["test"] = next(r for r in grid if r["spec"] == tuned["spec"])
+    if front_options:
+        grid += second_front(env_opts, front_options, test, k_grid, gain_grid, law_grid)
     rows, expert = _baseline_rows(env_opts, test, baselines, tuned)
     analytic = _analytic_rows(rows)  # baselines given by an expert spec: their margin too
     for summary in analytic.values():
@@ -722,6 +735,9 @@ def report(
     _write_figures(out, env_opts, groups, sc, title, grid, expert, tuned, learned, analytic)
     tuned_line = _tuned_line(tuned, len(grid_train), len(train_seeds), len(val))
     md = _table_md(title, config_name, rows, learned, groups, tuned_line, grid, means)
+    if front_options:
+        union = f"the union of the grid in this env and under {opt_str(front_options)}"
+        md += f"\nEvery target is against {union}.\n"
     (out / "table.md").write_text(md)
     res = {
         "title": title,
@@ -747,6 +763,30 @@ def report(
     print(md)
     print(f"report written to {out} in {time.time() - t0:.0f} s")
     return res
+
+
+def opt_str(options: dict[str, Any]) -> str:
+    """``{"saturation": "clip"}`` → ``"saturation=clip"``."""
+    return ",".join(f"{k}={v}" for k, v in options.items())
+
+
+def second_front(
+    env_opts: dict[str, Any],
+    front_options: dict[str, Any],
+    seeds: list[int],
+    k_grid=K_GRID,
+    gain_grid=GAIN_GRID,
+    law_grid: dict[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """The grid of :func:`analytic_front` in the env ``env_opts`` with ``front_options`` over it,
+    its specs tagged ``[key=value]`` and the options kept in each row (``front_options``)."""
+    opts = merge_env(env_opts, front_options)
+    print(f"analytic front under {opt_str(front_options)} ...", flush=True)
+    rows = analytic_front(opts, seeds, k_grid=k_grid, gain_grid=gain_grid, law_grid=law_grid)
+    return [
+        {**r, "spec": f"{r['spec']} [{opt_str(front_options)}]", "front_options": front_options}
+        for r in rows
+    ]
 
 
 def replot(folder: Path) -> None:
@@ -854,6 +894,13 @@ def main(argv: list[str] | None = None) -> int:
         help="env option key=value (YAML value) over the config's, repeatable "
         "(e.g. saturation=scale)",
     )
+    ap.add_argument(
+        "--front-option",
+        action="append",
+        default=[],
+        help="env option key=value of a second run of the front on the same test seeds, "
+        "repeatable (e.g. saturation=clip): targets against the union of both",
+    )
     ap.add_argument("--model", default="best", help="model folder inside each run (default: best)")
     ap.add_argument(
         "--checkpoints",
@@ -884,7 +931,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             env_opts = load_config()["env"]
         env_opts = merge_env(env_opts, parse_options(args.option))
-        config_name = " ".join([args.config or ""] + [f"--option {o}" for o in args.option])
+        front_options = parse_options(args.front_option)
+        config_name = " ".join(
+            [args.config or ""]
+            + [f"--option {o}" for o in args.option]
+            + [f"--front-option {o}" for o in args.front_option]
+        )
         report(
             env_opts,
             groups,
@@ -899,6 +951,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             checkpoints=args.checkpoints,
             law_grid=dict(args.law_grid) or None,
+            front_options=front_options or None,
         )
     except ValueError as exc:
         print(f"error: {exc}")
