@@ -9,8 +9,10 @@
 # run, wide enough at the start to find gain schedules and fine at the end. Reward: time and
 # energy only (x0_log, success, effort 5; no linear distance terms), the two axes of the
 # analytic front. Selection by the margin against that front on 64 validation episodes,
-# 40 M agent-steps or 14 min. The previous default (plain Gaussian, learned sigma, the
-# distance-and-effort reward) is training/configs/fixed_gains.yaml.
+# 40 M agent-steps or 14 min. The rollout's forward passes and the update run through
+# torch.compile (ppo.compile; needs a C++ compiler; 1.23x end to end with one thread). The
+# previous default (plain Gaussian, learned sigma, the distance-and-effort reward) is
+# training/configs/fixed_gains.yaml.
 algo: ppo
 bc_episodes: 0
 dagger_rounds: 0
