@@ -128,14 +128,13 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     sched = p.pop("lr_schedule", "linear")
     act = ACTIVATIONS[p.pop("activation", "tanh")]
     pk: dict[str, Any] = {"net_arch": net, "activation_fn": act}
+    compiled = False  # ppo.compile (SAC has no such key)
     if algo == "ppo":
         pk["log_std_init"] = p.pop("log_std_init", 0.0)
         p.pop("log_std_final", None)  # the σ schedule is a callback: _log_std_schedule
         if not p.get("use_sde"):
             p.pop("sde_sample_freq", None)
         compiled = p.pop("compile", False)
-        if compiled:
-            check_compiler()
     model = classes[algo](
         "MlpPolicy",
         venv,
@@ -147,7 +146,7 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
         policy_kwargs=pk,
         **p,
     )
-    if algo == "ppo" and compiled:
+    if compiled:
         compile_policy(model.policy)
     return model
 
@@ -169,9 +168,10 @@ def compile_policy(policy: Any) -> None:
     """``torch.compile`` the two passes PPO spends its time in: the rollout's ``forward`` and
     the update's ``evaluate_actions`` (forward and backward). The module, its parameters and
     what ``save`` writes are unchanged; values agree with the eager passes to float32 rounding
-    (tests/test_training.py)."""
+    (tests/test_training.py). Refused (:func:`check_compiler`) without a C++ compiler."""
     import torch as th
 
+    check_compiler()
     policy.forward = th.compile(policy.forward)
     policy.evaluate_actions = th.compile(policy.evaluate_actions)
 
@@ -502,7 +502,6 @@ def train(
     if resume:
         model = _resume_model(resume, venv)
         if cfg["algo"] == "ppo" and cfg["ppo"]["compile"]:
-            check_compiler()
             compile_policy(model.policy)
     else:
         model = build_model(cfg, venv, seed, tb)
