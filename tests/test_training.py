@@ -583,6 +583,10 @@ def test_report_option_sets_an_env_option_and_names_it(tmp_path, capsys):
     assert union["targets"]["g"][0] == json_clean(beats_front(row, grid))
     assert union["targets"]["g"][0]["factor"] <= beats_front(row, grid[:n])["factor"]
     assert "--front-option saturation=clip" in union["config"]
+    from training.report import config_env, replot
+
+    assert config_env(union["config"])["saturation"] == "scale"
+    replot(tmp_path / "u")  # redraws front.png and, from the runs, learning_curve.png
 
 
 def test_compiled_policy_matches_eager_passes_and_refuses_without_a_compiler(monkeypatch):

@@ -189,10 +189,11 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     ok = [r for r in grid if np.isfinite(r["time_to_eps_mean"])]
     sc = None
     # a second front (report's front_options): the same markers, smaller, with a red edge
-    fronts = sorted({opt_str(r.get("front_options") or {}) for r in ok})
+    tag = {id(r): opt_str(r.get("front_options") or {}) for r in ok}
+    fronts = sorted(set(tag.values()))
     for law in sorted({r["law"] for r in ok}):
         for fo in fronts:
-            rs = [r for r in ok if r["law"] == law and opt_str(r.get("front_options") or {}) == fo]
+            rs = [r for r in ok if r["law"] == law and tag[id(r)] == fo]
             if not rs:
                 continue
             dims = " × ".join(["k", "position gain", *_law_param_names(rs)])
@@ -809,8 +810,16 @@ def replot(folder: Path) -> None:
     )  # fmt: skip
     groups = {n: [Path(r) for r in rs] for n, rs in d.get("runs", {}).items()}
     if groups and all((r / "eval.csv").is_file() for rs in groups.values() for r in rs):
-        env_opts = load_config(d["config"] or None)["env"]
-        _curve_figure(folder, env_opts, groups, d["title"].split(" ")[0])
+        _curve_figure(folder, config_env(d["config"]), groups, d["title"].split(" ")[0])
+
+
+def config_env(name: str) -> dict[str, Any]:
+    """The env options a report's ``config`` string names: ``"CFG --option k=v ..."`` (as
+    :func:`main` writes it; ``--front-option`` entries are the second front's, not the env's)."""
+    words = name.split()
+    path = words[0] if words and not words[0].startswith("--") else None
+    opts = [v for f, v in zip(words, words[1:], strict=False) if f == "--option"]
+    return merge_env(load_config(path)["env"], parse_options(opts))
 
 
 def _grid_str(values: Any) -> str:

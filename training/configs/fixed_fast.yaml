@@ -2,7 +2,8 @@
 # -1 -> -4, the time-and-energy reward) in a faster shape: 32x32 nets and 2 epochs per update
 # instead of 64x64 and 4. End to end 2.2-2.4x the default's agent-steps/s with one torch
 # thread, 1.4-1.7x with two (README "Throughput of end-to-end training"), but it learns less
-# reliably: 3 of 5 runs meet the target, against the default's 9 of 9 (README "A faster shape").
+# reliably: 3 of 5 runs meet the target, against the default's 11 of 11 (README "A faster
+# shape").
 env:
   scenario: fixed
   randomize: {q0_range: 10.0, set_shift: 2.0}
