@@ -290,18 +290,27 @@ def bench_train(
     timed(model, "collect_rollouts", "rollout")
     timed(model, "train", "train")
     per_iter = cfg["ppo"]["n_steps"] * venv.num_envs
-    model.learn(total_timesteps=per_iter)  # warm-up: numba loads, torch allocates
+    # warm-up: numba loads, torch allocates; two cycles, so an overlapped update has run and
+    # the timed cycles run as many updates as rollouts (the last warm-up one's is due)
+    model.learn(total_timesteps=2 * per_iter)
     for k in clock:
         clock[k] = 0.0
+    for k in getattr(model, "overlap_clock", {}):
+        model.overlap_clock[k] = 0.0
     t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=iterations * per_iter, reset_num_timesteps=False)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = iterations * per_iter
+    over = getattr(model, "overlap_clock", None)  # ppo.overlap: the update runs in a thread
+    if over is not None:
+        clock["rollout"] -= over["wait_s"]  # collect_rollouts waits for the update at its end
+        clock["train"] = over["update_s"]
     return {
         "n_agents": venv.num_envs // cfg["num_envs"],
         "num_envs": cfg["num_envs"],
         "agent_steps_per_s": steps / total,
         "config": config or "training/configs/default.yaml",
+        "overlap": over is not None,
         "env_s": clock["env"],
         "rollout_s": clock["rollout"],
         "train_s": clock["train"],

@@ -53,6 +53,9 @@ class PPOConfig:
     #: ``torch.compile`` the policy's rollout forward pass and the update's ``evaluate_actions``
     #: (inductor, needs a C++ compiler: ``g++`` or ``$CXX``); same values to float32 rounding
     compile: bool = False
+    #: update beside the next rollout in a second thread, each rollout collected by the policy
+    #: one update behind (``training.overlap``; two cores, ``threads: 1``)
+    overlap: bool = False
 
 
 @dataclass

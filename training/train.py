@@ -31,6 +31,7 @@ from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
 
 from .config import load_config, schema_defaults, validation_env
+from .overlap import overlap_update
 
 
 def linear_schedule(value: float):
@@ -128,13 +129,14 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     sched = p.pop("lr_schedule", "linear")
     act = ACTIVATIONS[p.pop("activation", "tanh")]
     pk: dict[str, Any] = {"net_arch": net, "activation_fn": act}
-    compiled = False  # ppo.compile (SAC has no such key)
+    compiled = overlap = False  # ppo.compile, ppo.overlap (SAC has no such keys)
     if algo == "ppo":
         pk["log_std_init"] = p.pop("log_std_init", 0.0)
         p.pop("log_std_final", None)  # the σ schedule is a callback: _log_std_schedule
         if not p.get("use_sde"):
             p.pop("sde_sample_freq", None)
         compiled = p.pop("compile", False)
+        overlap = p.pop("overlap", False)
     model = classes[algo](
         "MlpPolicy",
         venv,
@@ -148,6 +150,8 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     )
     if compiled:
         compile_policy(model.policy)
+    if overlap:
+        overlap_update(model, compiled)
     return model
 
 
@@ -503,6 +507,8 @@ def train(
         model = _resume_model(resume, venv)
         if cfg["algo"] == "ppo" and cfg["ppo"]["compile"]:
             compile_policy(model.policy)
+        if cfg["algo"] == "ppo" and cfg["ppo"]["overlap"]:
+            overlap_update(model, cfg["ppo"]["compile"])
     else:
         model = build_model(cfg, venv, seed, tb)
         torque = (cfg["env"].get("action") or "torque") in ("torque", {"type": "torque"})

@@ -1,0 +1,19 @@
+# The default (randomized `fixed`, gains around control2 k = 2, g = 2, gSDE with log sigma
+# -1 -> -4, the time-and-energy reward) in a shape sized for two cores: the update of each
+# rollout runs in a second thread beside the next rollout (ppo.overlap, training/overlap.py:
+# each rollout collected by the policy one update behind), with 32x32 nets and 3 epochs per
+# update, where the overlapped update still takes less time than the rollout beside it.
+env:
+  scenario: fixed
+  randomize: {q0_range: 10.0, set_shift: 2.0}
+  max_cycles: 800
+  reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
+  action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
+ppo:
+  net_arch: [32, 32]
+  n_epochs: 3
+  use_sde: true
+  sde_sample_freq: 4
+  log_std_init: -1.0
+  log_std_final: -4.0
+  overlap: true
