@@ -635,3 +635,103 @@ def test_compiled_policy_matches_eager_passes_and_refuses_without_a_compiler(mon
     monkeypatch.setattr(inductor_config.cpp, "cxx", (None, "/nonexistent/c++"))
     with pytest.raises(ValueError, match="ppo.compile"):
         build_model(on, make_vec_env(cfg, 0), 0, None)
+
+
+def _overlap_cfg(**kw):
+    cfg = _cfg(bc_episodes=0, **kw)
+    cfg["ppo"] = {**cfg["ppo"], "overlap": True}
+    return cfg
+
+
+def test_overlap_collects_each_rollout_with_the_policy_one_update_behind():
+    """ppo.overlap: rollout i + 1 is collected by the learner's parameters from before the
+    update on rollout i (the log-probabilities stored with it are theirs, not the updated
+    learner's); learn() calls in a row train on every rollout, the last one's update carried
+    into the next call; before any update it is the sequential run."""
+
+    import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    cfg = _overlap_cfg()
+    venv = make_vec_env(cfg, 0)
+    model = build_model(cfg, venv, 0, None)
+    seen, first = [], []
+
+    class Record(BaseCallback):
+        def _on_rollout_start(self):
+            self.start = {k: v.clone() for k, v in self.model.policy.state_dict().items()}
+
+        def _on_step(self):
+            return True
+
+        def _on_rollout_end(self):
+            buf = self.model.rollout_buffer
+            obs = th.as_tensor(buf.observations.reshape(-1, buf.obs_shape[0]))
+            act = th.as_tensor(buf.actions.reshape(-1, buf.action_dim))
+            stored = th.as_tensor(buf.log_probs.reshape(-1))
+            m = self.model
+            then = m.policy_class(m.observation_space, m.action_space, m.lr_schedule,
+                                  use_sde=m.use_sde, **m.policy_kwargs)  # fmt: skip
+            then.load_state_dict(self.start)
+            with th.no_grad():
+                lp = [p.evaluate_actions(obs, act)[1] for p in (then, m.policy)]
+            seen.append([float((x - stored).abs().max()) for x in lp])
+            first.append(buf.observations.copy())
+
+    rollout = cfg["ppo"]["n_steps"] * venv.num_envs
+    model.learn(3 * rollout, callback=Record())
+    assert len(seen) == 3
+    first_overlapped = first[0]
+    assert all(then < 1e-5 for then, _ in seen)  # each rollout's log-probs: the acting policy's
+    assert seen[0][1] < 1e-5  # rollout 0 has no update beside it
+    assert all(now > 1e-3 for _, now in seen[1:])  # the learner moved on during rollouts 1, 2
+    n_epochs = cfg["ppo"]["n_epochs"]
+    assert model._n_updates == 2 * n_epochs and model._update_due  # rollout 2's update is due
+    model.learn(rollout, reset_num_timesteps=False)
+    assert model._n_updates == 3 * n_epochs  # ... and ran beside the next call's first rollout
+    # before any update the overlapped run is the sequential one: same draws, same rollout
+    seq = {**cfg, "ppo": {**cfg["ppo"], "overlap": False}}
+    model = build_model(seq, make_vec_env(seq, 0), 0, None)
+    first.clear()
+    model.learn(rollout, callback=Record())
+    np.testing.assert_array_equal(first[0], first_overlapped)
+
+
+def test_overlap_run_is_reproducible_resumes_and_stops_on_the_time_limit(tmp_path):
+    """Two overlapped runs of one seed end bit-identical (the threads draw from separate
+    generators); the run validates, checkpoints and resumes like a sequential one, and its time
+    limit stops it after a rollout, with the update thread joined."""
+    import torch as th
+    from stable_baselines3 import PPO
+
+    cfg = _overlap_cfg(timesteps=2048, eval_every=512, time_limit_s=None)  # σ follows steps
+    params = []
+    for name in ("a", "b"):
+        train(cfg, tmp_path / name, seed=0, progress=False)
+        params.append(
+            th.nn.utils.parameters_to_vector(
+                PPO.load(tmp_path / name / "model.zip").policy.parameters()
+            )
+        )
+    assert th.equal(params[0], params[1])
+    steps = [int(r["timesteps"]) for r in csv.DictReader(open(tmp_path / "a" / "eval.csv"))]
+    assert steps == [0, 512, 1024, 1536, 2048]
+    last = checkpoint_folder(tmp_path / "a", steps[-1])
+    train(_overlap_cfg(timesteps=3072), tmp_path / "resumed", seed=0, resume=str(last),
+          progress=False)  # fmt: skip
+    assert json.loads((tmp_path / "resumed" / "train_info.json").read_text())["timesteps"] == 3072
+    train(_overlap_cfg(timesteps=10**6, time_limit_s=1e-3), tmp_path / "timed", seed=0,
+          progress=False)  # fmt: skip
+    info = json.loads((tmp_path / "timed" / "train_info.json").read_text())
+    assert info["timesteps"] < 10**6
+
+
+def test_overlap_refuses_a_model_other_than_ppo():
+    from stable_baselines3 import SAC
+
+    from training.overlap import overlap_update
+
+    cfg = _cfg(algo="sac", bc_episodes=0)
+    model = SAC("MlpPolicy", make_vec_env(cfg, 0), device="cpu")
+    with pytest.raises(ValueError, match="ppo.overlap needs a PPO model, got SAC"):
+        overlap_update(model)

@@ -12,10 +12,13 @@ value targets and GAE are the behaviour policy's, as in the sequential algorithm
 Everything that reads or writes the learner runs between the two threads' work: the callbacks'
 ``on_rollout_start`` (the σ schedule's write of log σ) before the behaviour copy is synced,
 their ``on_step`` calls (validation, checkpoints, the time limit) replayed after the update
-has joined, once per env step of the rollout, with the agent-step count at the rollout's end.
-The two threads draw from different generators (the rollout from torch's, the update's
-minibatch shuffle from NumPy's), so a run is as reproducible as a sequential one
-(``tests/test_training.py``). Each thread needs a core of its own: run it with ``threads: 1``.
+has joined, once per env step of the rollout, each with that step's agent-step count. The
+learner they see then has as many updates as the sequential policy at that step, so a
+validation row is labelled as in a sequential run. The two threads draw from different
+generators (the rollout from torch's, the update's minibatch shuffle from NumPy's; the update's
+gSDE resampling, which its loss does not read, is skipped), so a run is as reproducible as a
+sequential one, and its first rollout is the sequential run's (``tests/test_training.py``).
+Each thread needs a core of its own: run it with ``threads: 1``.
 """
 
 from __future__ import annotations
@@ -66,6 +69,22 @@ def _timed(f: Any, *args: Any) -> float:
     return time.perf_counter() - t0
 
 
+def _no_noise(*args: Any) -> None:
+    pass
+
+
+def _update(cls: type, model: Any) -> float:
+    """``cls.train`` on ``model`` (the update thread), timed. PPO's update resamples gSDE's
+    noise matrices, which its loss does not read (log-probabilities and entropy do not depend
+    on them): skipped here, as that draw from torch's generator would race the rollout's."""
+    pol = model.policy
+    pol.reset_noise = _no_noise  # shadows the method for the update
+    try:
+        return _timed(cls.train, model)
+    finally:
+        del pol.reset_noise
+
+
 @functools.cache
 def _overlapped(cls: type) -> type:
     """``cls`` (an SB3 PPO class) with the update beside the next rollout."""
@@ -80,7 +99,7 @@ def _overlapped(cls: type) -> type:
         pending = None
         if self._update_due:  # the buffer learn() hands over is the one to train on
             fill, self._spare_buffer = self._spare_buffer, rollout_buffer
-            pending = self._executor.submit(_timed, cls.train, self)
+            pending = self._executor.submit(_update, cls, self)
             self._update_due = False
         try:
             cls.collect_rollouts(_Behaviour(self, beh), env, _Steps(), fill, n_rollout_steps)
@@ -90,9 +109,14 @@ def _overlapped(cls: type) -> type:
                 self.overlap_clock["update_s"] += pending.result()  # re-raises its exception
                 self.overlap_clock["wait_s"] += time.perf_counter() - t0
         self.rollout_buffer = fill  # what learn()'s next train() call schedules
-        for _ in range(n_rollout_steps):
-            if not callback.on_step():
-                return False
+        end = self.num_timesteps
+        try:  # the callbacks see the agent-step count of each step, as in sequential PPO
+            for j in range(n_rollout_steps):
+                self.num_timesteps = end - (n_rollout_steps - 1 - j) * env.num_envs
+                if not callback.on_step():
+                    return False
+        finally:
+            self.num_timesteps = end  # what was collected
         callback.on_rollout_end()
         return True
 
@@ -136,19 +160,20 @@ def overlap_update(model: Any, compiled: bool = False) -> Any:
             f"ppo.overlap needs a PPO model, got {type(model).__name__}; set algo: ppo or "
             "ppo.overlap: false"
         )
+    import torch as th
+
     pol = model.policy
-    beh = model.policy_class(
-        model.observation_space,
-        model.action_space,
-        model.lr_schedule,
-        use_sde=model.use_sde,
-        **model.policy_kwargs,
-    )
+    with th.random.fork_rng():  # its initial weights, overwritten, do not draw from the run's
+        beh = model.policy_class(
+            model.observation_space,
+            model.action_space,
+            model.lr_schedule,
+            use_sde=model.use_sde,
+            **model.policy_kwargs,
+        )
     beh.load_state_dict(pol.state_dict())
     beh.set_training_mode(False)
     if compiled:
-        import torch as th
-
         beh.forward = th.compile(beh.forward)
     model.__class__ = _overlapped(type(model))
     model._behaviour = beh
