@@ -20,4 +20,4 @@ env:
 timesteps: 20000000
 eval_episodes: 16
 select: time
-ppo: {log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's exploration before it became gSDE
+ppo: {n_epochs: 4, overlap: false, log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's update and exploration before they changed

@@ -21,6 +21,8 @@ env:
   action: {type: gains, law: {type: control3, R: 0.75}, k: 2.0, position_gain: 0.5}
   safety_filter: true
 ppo:
+  n_epochs: 4
+  overlap: false
   target_kl: 0.02
   log_std_init: -3.5
   log_std_final: null

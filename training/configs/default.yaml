@@ -3,16 +3,19 @@
 # k0 = 2, position gain g0 = 2 (k = 2·3^a0, g = 2·4^a1; a = 0 is control2 k = 2, g = 2, a point
 # of the analytic front), so exploration noise moves gains, not torques, and precision comes
 # from the law. Fast shape (issue 14): 64x64 tanh nets, 64 envs x 8 agents, n_steps 128,
-# batch 8192, 4 epochs; observation normalization saved with the model; gamma 0.995 (a ~10 s
-# horizon of a 40 s episode); deterministic and stochastic validation at every eval step.
+# batch 8192, 2 epochs, the update of each rollout in a second thread beside the next rollout
+# (ppo.overlap, training/overlap.py: each rollout collected by the policy one update behind);
+# observation normalization saved with the model; gamma 0.995 (a ~10 s horizon of a 40 s
+# episode); deterministic and stochastic validation at every eval step.
 # Exploration: gSDE (noise resampled every 4 steps) whose log sigma falls from -1 to -4 over the
 # run, wide enough at the start to find gain schedules and fine at the end. Reward: time and
 # energy only (x0_log, success, effort 5; no linear distance terms), the two axes of the
 # analytic front. Selection by the margin against that front on 64 validation episodes,
 # 40 M agent-steps or 14 min. The rollout's forward passes and the update run through
 # torch.compile (ppo.compile; needs a C++ compiler; 1.23x end to end with one thread). The
-# previous default (plain Gaussian, learned sigma, the distance-and-effort reward) is
-# training/configs/fixed_gains.yaml.
+# previous default (4 epochs, the update after each rollout) is
+# training/configs/fixed_sequential.yaml; the one before it (plain Gaussian, learned sigma,
+# the distance-and-effort reward) training/configs/fixed_gains.yaml.
 algo: ppo
 bc_episodes: 0
 dagger_rounds: 0
@@ -39,7 +42,7 @@ ppo:
   lr_schedule: linear
   n_steps: 128
   batch_size: 8192
-  n_epochs: 4
+  n_epochs: 2
   gamma: 0.995
   gae_lambda: 0.95
   clip_range: 0.2
@@ -54,6 +57,7 @@ ppo:
   use_sde: true
   sde_sample_freq: 4
   compile: true          # torch.compile the rollout forward and the update (needs g++)
+  overlap: true          # the update beside the next rollout: two cores, one update of lag
 sac:
   learning_rate: 0.0003
   buffer_size: 1000000

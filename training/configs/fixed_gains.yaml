@@ -6,6 +6,8 @@
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
 ppo:
+  n_epochs: 4
+  overlap: false
   log_std_init: -0.5
   log_std_final: null
   use_sde: false

@@ -6,4 +6,4 @@ env:
 timesteps: 20000000
 eval_episodes: 16
 select: time
-ppo: {use_sde: true, sde_sample_freq: 4, log_std_init: -2.0, log_std_final: null}
+ppo: {n_epochs: 4, overlap: false, use_sde: true, sde_sample_freq: 4, log_std_init: -2.0, log_std_final: null}

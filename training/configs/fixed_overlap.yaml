@@ -1,8 +1,7 @@
-# The default (randomized `fixed`, gains around control2 k = 2, g = 2, gSDE with log sigma
-# -1 -> -4, the time-and-energy reward) in a shape sized for two cores: the update of each
-# rollout runs in a second thread beside the next rollout (ppo.overlap, training/overlap.py:
-# each rollout collected by the policy one update behind), with 32x32 nets and 3 epochs per
-# update, where the overlapped update still takes less time than the rollout beside it.
+# The default's env, reward, exploration and update beside the rollout (ppo.overlap,
+# training/overlap.py) with 32x32 nets and 3 epochs per update, where the overlapped update
+# takes less time than the rollout beside it (README "The update beside the rollout"): 1 of 3
+# runs meets the target, against the default's (64x64, 2 epochs) 5 of 5.
 env:
   scenario: fixed
   randomize: {q0_range: 10.0, set_shift: 2.0}

@@ -14,6 +14,7 @@ env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.01, collision: 10.0, success: 2.0, global_mix: 0.0}
 normalize: {obs: false}   # the clone is fitted on raw observations
 ppo:
+  overlap: false
   learning_rate: 0.00003
   n_steps: 256
   batch_size: 4096

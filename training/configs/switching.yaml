@@ -15,4 +15,4 @@ eval_episodes: 8
 # Pinned to what this config's README results were trained with (the default moved on):
 timesteps: 20000000
 select: time
-ppo: {log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's exploration before it became gSDE
+ppo: {n_epochs: 4, overlap: false, log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's update and exploration before they changed

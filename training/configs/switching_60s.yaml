@@ -15,4 +15,4 @@ timesteps: 15000000
 time_limit_s: 600
 # Pinned to what this config's README results were trained with (the default moved on):
 select: time
-ppo: {log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's exploration before it became gSDE
+ppo: {n_epochs: 4, overlap: false, log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's update and exploration before they changed

@@ -17,6 +17,8 @@ env:
   action: {type: gains, law: control2, k: 2.0, position_gain: 2.0, gain_range: 8.0}
   saturation: scale
 ppo:
+  n_epochs: 4
+  overlap: false
   use_sde: true
   sde_sample_freq: 4
   log_std_init: -1.0

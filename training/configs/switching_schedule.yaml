@@ -19,4 +19,4 @@ env:
     k_range: 2.0
     gain_range: 2.0
     schedule: {far_k: 2.0, far_gain: 1.0, threshold: 1.0}
-ppo: {log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's exploration before it became gSDE
+ppo: {n_epochs: 4, overlap: false, log_std_init: -0.5, log_std_final: null, use_sde: false, sde_sample_freq: -1}  # pinned: the default's update and exploration before they changed

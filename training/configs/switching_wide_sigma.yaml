@@ -15,6 +15,8 @@ env:
   eps: 0.05
   action: {type: gains, law: control2, k: 2.0, position_gain: 2.0}
 ppo:
+  n_epochs: 4
+  overlap: false
   use_sde: true
   sde_sample_freq: 4
   log_std_init: -1.0

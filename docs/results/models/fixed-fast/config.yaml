@@ -46,6 +46,7 @@ normalize:
   clip_obs: 10.0
   log_features: null
 ppo:
+  overlap: false
   learning_rate: 0.0003
   lr_schedule: linear
   n_steps: 128

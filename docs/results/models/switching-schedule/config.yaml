@@ -50,6 +50,7 @@ normalize:
   reward: false
   clip_obs: 10.0
 ppo:
+  overlap: false
   learning_rate: 0.0003
   lr_schedule: linear
   n_steps: 128

@@ -1,0 +1,6 @@
+# The default until the update moved beside the rollout (issue 14): the same env, reward,
+# exploration and selection, 64x64 nets with 4 epochs per update and the update after each
+# rollout (the README's `defc-s*` and `fixed-wide-sigma` / `fixed-default-*` runs).
+ppo:
+  n_epochs: 4
+  overlap: false
