@@ -738,11 +738,13 @@ def test_overlap_refuses_a_model_other_than_ppo():
 
 
 def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
-    """fixed_sequential.yaml is the default with 4 epochs and the update after each rollout;
-    every other shipped config (but fixed_overlap.yaml) updates after each rollout, as trained."""
+    """fixed_sequential.yaml is the default with 4 epochs, the update after each rollout and
+    40 M agent-steps; every other shipped config (but fixed_overlap.yaml) updates after each
+    rollout, as trained."""
     new, old = load_config(), load_config(DEFAULT.with_name("fixed_sequential.yaml"))
     assert new["ppo"]["overlap"] and new["ppo"]["n_epochs"] == 2
-    assert old == {**new, "ppo": {**new["ppo"], "n_epochs": 4, "overlap": False}}
+    assert old == {**new, "timesteps": 40_000_000,
+                   "ppo": {**new["ppo"], "n_epochs": 4, "overlap": False}}  # fmt: skip
     for path in DEFAULT.parent.glob("*.yaml"):
         if path.name not in ("default.yaml", "fixed_overlap.yaml"):
             assert not load_config(path)["ppo"]["overlap"], path.name

@@ -11,7 +11,7 @@
 # run, wide enough at the start to find gain schedules and fine at the end. Reward: time and
 # energy only (x0_log, success, effort 5; no linear distance terms), the two axes of the
 # analytic front. Selection by the margin against that front on 64 validation episodes,
-# 40 M agent-steps or 14 min. The rollout's forward passes and the update run through
+# 80 M agent-steps (11-12 min on two cores) or 14 min. The rollout's forward passes and the update run through
 # torch.compile (ppo.compile; needs a C++ compiler; 1.23x end to end with one thread). The
 # previous default (4 epochs, the update after each rollout) is
 # training/configs/fixed_sequential.yaml; the one before it (plain Gaussian, learned sigma,
@@ -20,7 +20,7 @@ algo: ppo
 bc_episodes: 0
 dagger_rounds: 0
 num_envs: 64
-timesteps: 40000000      # agent-steps (each of the num_envs x n slots counts)
+timesteps: 80000000      # agent-steps (each of the num_envs x n slots counts)
 time_limit_s: 840        # stop cleanly after 14 min of training (the 15-minute budget)
 eval_every: 2000000      # agent-steps between validation evaluations
 eval_episodes: 64

@@ -4,6 +4,7 @@
 # to end 2.2-2.4x that default's agent-steps/s with one torch thread, 1.4-1.7x with two (README
 # "Throughput of end-to-end training"), but it learns less reliably: 3 of 5 runs meet the
 # target, against that default's 11 of 11 (README "A faster shape").
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   scenario: fixed
   randomize: {q0_range: 10.0, set_shift: 2.0}

@@ -3,6 +3,7 @@
 # (log σ starts at -0.5 and is learned) and the distance-and-effort reward (effort 0.05). The
 # README's `fixed-gains-s*` runs and the shipped model docs/results/models/fixed-gains/ came
 # from it; the default now learns schedules that this one does not (README, "A wide σ start").
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
 ppo:

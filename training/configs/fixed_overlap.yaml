@@ -1,7 +1,8 @@
 # The default's env, reward, exploration and update beside the rollout (ppo.overlap,
 # training/overlap.py) with 32x32 nets and 3 epochs per update, where the overlapped update
 # takes less time than the rollout beside it (README "The update beside the rollout"): 1 of 3
-# runs meets the target, against the default's (64x64, 2 epochs) 5 of 5.
+# runs meets the target, against 3 of 3 with 64x64 nets and 2 epochs (the default's shape).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   scenario: fixed
   randomize: {q0_range: 10.0, set_shift: 2.0}

@@ -5,6 +5,7 @@
 # seeds of the 0.25-16 box held their near gain; the bottom is 0.5, not 0.25, where failing
 # seeds pushed their far gain (slow but cheap in 60 s episodes). Evaluate with --config
 # switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

@@ -3,6 +3,7 @@
 # by the margin on 64 validation episodes, effort 0.05) and generalized state-dependent
 # exploration (gSDE: noise a function of the state features, resampled every 4 steps, initial
 # log σ -2). Evaluate with --config switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

@@ -5,6 +5,7 @@
 # switching_wide_gains.yaml diverge on a few starts where corner gains at t = 0 saturate the
 # arm; offline the same models under scaling diverge on none (README "Saturation").
 # Evaluate with --config switching.yaml --option saturation=scale (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

@@ -2,6 +2,7 @@
 # agent-steps or 14 min, selection by the margin on 64 validation episodes, effort 0.05) in the
 # gains space around the two-regime gain schedule of fixed_schedule.yaml (a = 0 is the schedule).
 # Evaluate with --config switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

@@ -4,6 +4,7 @@
 # schedule: log sigma of the gSDE noise falls linearly from -2 to -4 over the run (by agent-steps
 # or the 14-min limit, whichever ends first) and is not learned. Evaluate with --config
 # switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.5, effort: 0.05, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

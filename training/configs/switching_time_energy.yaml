@@ -6,6 +6,7 @@
 # that energy is worth about as much as time. Under the old weights the hand-picked gain schedule
 # (12.5 s, 1.44e3) and the learned policies (13.4-14.1 s, 3.8-4.1e3) earned the same return on
 # validation seeds; under these it earns 4-7 more. Evaluate with --config switching.yaml.
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

@@ -5,6 +5,7 @@
 # run over 0.25-16 (a in [-1, 1]) instead of 0.5-8. The runs of switching_wide_sigma.yaml that
 # learned the hand schedule's shape held their near gain at that box's edge (8). Evaluate with
 # --config switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

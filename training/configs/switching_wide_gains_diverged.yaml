@@ -7,6 +7,7 @@
 # ends a negative return: policies of failing seeds diverged in 2-3 of 64 200 s validation
 # episodes (corner gains at t = 0, velocities above 100 rad/s within 3 steps), their other
 # failures slow (within 0.25 of X0 at 200 s). Evaluate with --config switching.yaml (200 s).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0, diverged: 10.0}
   scenario: switching

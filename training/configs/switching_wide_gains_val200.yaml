@@ -4,6 +4,7 @@
 # (eval_max_cycles 2000, the test's length) every 4 M agent-steps: on 60 s episodes the far
 # regime's slow-but-cheap gains fail within the episode and selection kept the 0-step model on
 # 3 of 7 seeds. Evaluate with --config switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

@@ -4,6 +4,7 @@
 # wider start of the sigma schedule: log sigma of the gSDE noise falls from -1 (instead of -2) to
 # -4 over the run. On this machine the 14-min limit ends the run first (about 26 M agent-steps),
 # so the schedule follows the clock. Evaluate with --config switching.yaml (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching

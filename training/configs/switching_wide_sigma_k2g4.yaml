@@ -7,6 +7,7 @@
 # box's top (8); with gain_range 8 around gain 2 (0.25-16) half the runs pushed their far gain
 # to the bottom (0.25) and left agents short of eps. Evaluate with --config switching.yaml
 # (200 s episodes).
+timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}
   scenario: switching
