@@ -63,12 +63,6 @@ class _Behaviour:
         setattr(self._model, name, value)
 
 
-def _timed(f: Any, *args: Any) -> float:
-    t0 = time.perf_counter()
-    f(*args)
-    return time.perf_counter() - t0
-
-
 def _no_noise(*args: Any) -> None:
     pass
 
@@ -79,8 +73,10 @@ def _update(cls: type, model: Any) -> float:
     on them): skipped here, as that draw from torch's generator would race the rollout's."""
     pol = model.policy
     pol.reset_noise = _no_noise  # shadows the method for the update
+    t0 = time.perf_counter()
     try:
-        return _timed(cls.train, model)
+        cls.train(model)
+        return time.perf_counter() - t0
     finally:
         del pol.reset_noise
 

@@ -148,11 +148,17 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
         policy_kwargs=pk,
         **p,
     )
+    _ppo_passes(model, compiled, overlap)
+    return model
+
+
+def _ppo_passes(model: Any, compiled: bool, overlap: bool) -> None:
+    """``ppo.compile``, then ``ppo.overlap`` (its behaviour copy compiled too), on a built or
+    resumed PPO model."""
     if compiled:
         compile_policy(model.policy)
     if overlap:
         overlap_update(model, compiled)
-    return model
 
 
 def check_compiler() -> None:
@@ -505,10 +511,8 @@ def train(
     info: dict[str, Any] = {}
     if resume:
         model = _resume_model(resume, venv)
-        if cfg["algo"] == "ppo" and cfg["ppo"]["compile"]:
-            compile_policy(model.policy)
-        if cfg["algo"] == "ppo" and cfg["ppo"]["overlap"]:
-            overlap_update(model, cfg["ppo"]["compile"])
+        if cfg["algo"] == "ppo":
+            _ppo_passes(model, cfg["ppo"]["compile"], cfg["ppo"]["overlap"])
     else:
         model = build_model(cfg, venv, seed, tb)
         torque = (cfg["env"].get("action") or "torque") in ("torque", {"type": "torque"})
