@@ -739,12 +739,16 @@ def test_overlap_refuses_a_model_other_than_ppo():
 
 def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
     """fixed_sequential.yaml is the default with 4 epochs, the update after each rollout and
-    40 M agent-steps; every other shipped config (but fixed_overlap.yaml) updates after each
-    rollout, as trained."""
+    40 M agent-steps; switching_overlap.yaml is switching_scale.yaml with the default's update;
+    every other shipped config (but fixed_overlap.yaml) updates after each rollout, as trained."""
     new, old = load_config(), load_config(DEFAULT.with_name("fixed_sequential.yaml"))
     assert new["ppo"]["overlap"] and new["ppo"]["n_epochs"] == 2
     assert old == {**new, "timesteps": 40_000_000,
                    "ppo": {**new["ppo"], "n_epochs": 4, "overlap": False}}  # fmt: skip
+    sw_new = load_config(DEFAULT.with_name("switching_overlap.yaml"))
+    sw_old = load_config(DEFAULT.with_name("switching_scale.yaml"))
+    assert sw_new == {**sw_old, "ppo": {**sw_old["ppo"], "n_epochs": 2, "overlap": True}}
+    overlapped = ("default.yaml", "fixed_overlap.yaml", "switching_overlap.yaml")
     for path in DEFAULT.parent.glob("*.yaml"):
-        if path.name not in ("default.yaml", "fixed_overlap.yaml"):
+        if path.name not in overlapped:
             assert not load_config(path)["ppo"]["overlap"], path.name
