@@ -383,6 +383,36 @@ def test_learning_curve_expert_line_is_the_runs_own_validation(tmp_path, monkeyp
     assert seen["energy_mean"] == own["energy_mean"]
 
 
+def test_learning_curve_success_band_stays_inside_zero_one(tmp_path, monkeypatch):
+    """The success panel's mean ± std band is clipped to [0, 1] (three seeds at 1, 1, 0.4 give
+    0.8 ± 0.28); the time panel's band is not clipped."""
+    import matplotlib.axes
+
+    from training.report import learning_curves
+
+    runs = []
+    for i, s in enumerate((1.0, 1.0, 0.4)):
+        run = tmp_path / f"r{i}"
+        run.mkdir()
+        rows = ["timesteps,success_rate,time_to_eps_mean,energy_mean"]
+        rows += [f"{n},{s},{10.0 + 5 * i},{1e3}" for n in (0, 1000)]
+        (run / "eval.csv").write_text("\n".join(rows) + "\n")
+        runs.append(run)
+    bands = []
+    real = matplotlib.axes.Axes.fill_between
+    monkeypatch.setattr(
+        matplotlib.axes.Axes,
+        "fill_between",
+        lambda ax, x, lo, hi, **kw: bands.append((lo, hi)) or real(ax, x, lo, hi, **kw),
+    )
+    learning_curves({"g": runs}, {"success_rate": 0.5, "time_to_eps_mean": 12.0,
+                                  "energy_mean": 1e3}, "t", tmp_path / "c.png")  # fmt: skip
+    (slo, shi), (tlo, thi) = bands[0], bands[1]
+    assert np.all(shi == 1.0) and np.all(slo == pytest.approx(0.8 - np.std([1, 1, 0.4])))
+    sd = np.std([10, 15, 20])
+    assert np.all(tlo == pytest.approx(15.0 - sd)) and np.all(thi == pytest.approx(15.0 + sd))
+
+
 def test_run_config_of_a_run_stopped_before_its_end_is_its_starting_config(tmp_path):
     """A run stopped early has ``config.json`` (written at its start) but no ``config.yaml``
     (written at its end): the report reads the former (its validation size, its env)."""

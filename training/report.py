@@ -142,8 +142,11 @@ def learning_curves(
                 nseed = f"{len(runs)} seed{'s' * (len(runs) > 1)}"
                 ax.plot(x, mu, ls, ms=3, color=f"C{gi}", label=f"{name}, {lab} ({nseed})", zorder=3)
                 drawn_vals[key].extend(mu[np.isfinite(mu)].tolist())
-                if ls == "o-":
-                    ax.fill_between(x, mu - sd, mu + sd, color=f"C{gi}", alpha=0.2)
+                if ls == "o-":  # a rate's band stays inside [0, 1]
+                    lo, hi = mu - sd, mu + sd
+                    if ax is axes[0]:
+                        lo, hi = np.clip(lo, 0.0, 1.0), np.clip(hi, 0.0, 1.0)
+                    ax.fill_between(x, lo, hi, color=f"C{gi}", alpha=0.2)
     labels = ("success rate", "time to ε [s]", "energy Σ‖τ‖²dt [N²·m²·s]")
     for ax, key, lab in zip(axes, keys, labels):
         ax.axhline(expert[key], color="k", ls=":", lw=1.2, label="paper's expert", zorder=2)
