@@ -77,6 +77,11 @@ def test_every_validated_model_is_a_model_folder_that_evaluates_and_resumes(tmp_
     assert len(res) == 1
     train(_cfg(bc_episodes=0, timesteps=3072), tmp_path / "resumed", seed=0, resume=str(last),
           progress=False)  # fmt: skip
+    from stable_baselines3 import PPO
+
+    from training.train import _done_slots_only, _resume_model
+
+    assert type(_resume_model(str(last), make_vec_env(_cfg(), 0))) is _done_slots_only(PPO)
     bare = tmp_path / "bare"
     bare.mkdir()
     shutil.copy(last / "model.zip", bare / "model.zip")

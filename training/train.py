@@ -413,11 +413,12 @@ def _tensorboard_dir(out: Path) -> str | None:
 
 def _resume_model(resume: str, venv: Any) -> Any:
     """The checkpoint ``resume`` (a model folder or its ``.zip``) on ``venv``, with the
-    observation statistics saved beside it."""
+    observation statistics saved beside it, as the class ``build_model`` trains."""
     from baselines.policies import load_sb3, normalizer_file
 
     pkl = normalizer_file(resume)  # refuses a normalized model without its statistics
     model = load_sb3(resume)
+    model.__class__ = _done_slots_only(type(model))
     model.set_env(venv)
     vn = _normalizer(model)
     if vn is not None and pkl is None:
