@@ -732,6 +732,23 @@ def test_overlap_collects_each_rollout_with_the_policy_one_update_behind():
     np.testing.assert_array_equal(first[0], first_overlapped)
 
 
+def test_overlap_with_several_torch_threads_warns(tmp_path):
+    """ppo.overlap with threads > 1 runs, with a warning naming the fix; threads 1 is silent."""
+    import warnings
+
+    import torch as th
+
+    cfg = _overlap_cfg(timesteps=10**6, time_limit_s=1e-3)
+    try:
+        with pytest.warns(UserWarning, match="ppo.overlap with threads 2.*set threads: 1"):
+            train({**cfg, "threads": 2}, tmp_path / "two", seed=0, progress=False)
+    finally:
+        th.set_num_threads(1)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message="ppo.overlap with threads")
+        train(cfg, tmp_path / "one", seed=0, progress=False)
+
+
 def test_overlap_run_is_reproducible_resumes_and_stops_on_the_time_limit(tmp_path):
     """Two overlapped runs of one seed end bit-identical (the threads draw from separate
     generators); the run validates, checkpoints and resumes like a sequential one, and its time

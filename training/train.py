@@ -20,6 +20,7 @@ import functools
 import json
 import shutil
 import time
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -500,6 +501,13 @@ def train(
     import torch as th
 
     th.set_num_threads(cfg["threads"])
+    if cfg["algo"] == "ppo" and cfg["ppo"]["overlap"] and cfg["threads"] > 1:
+        warnings.warn(
+            f"ppo.overlap with threads {cfg['threads']}: the update's and the rollout's torch "
+            "thread pools contend for the cores (3x slower than threads: 1 on this project's "
+            "2-core machine, README 'The update beside the rollout'); set threads: 1",
+            stacklevel=2,
+        )
     from baselines.evaluate import make_core
 
     make_core(cfg["env"], 1)  # validate the env options (action= included) before any work
