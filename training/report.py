@@ -144,7 +144,7 @@ def learning_curves(
                 drawn_vals[key].extend(mu[np.isfinite(mu)].tolist())
                 if ls == "o-":  # a rate's band stays inside [0, 1]
                     lo, hi = mu - sd, mu + sd
-                    if ax is axes[0]:
+                    if key == "success_rate":
                         lo, hi = np.clip(lo, 0.0, 1.0), np.clip(hi, 0.0, 1.0)
                     ax.fill_between(x, lo, hi, color=f"C{gi}", alpha=0.2)
     labels = ("success rate", "time to ε [s]", "energy Σ‖τ‖²dt [N²·m²·s]")
