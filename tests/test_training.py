@@ -186,6 +186,11 @@ def test_sigma_schedule_sets_log_std_before_each_rollout_and_does_not_train_it(t
     timed = {**cfg, "time_limit_s": 100.0}
     assert log_std_at(timed, 0, 50.0) == pytest.approx(-2.0)
     assert log_std_at(timed, 2048, 10.0) == pytest.approx(-3.0)
+    # ppo.log_std_frac: the schedule ends at that fraction of the run and holds
+    half = {**cfg, "ppo": {**cfg["ppo"], "log_std_frac": 0.5}}
+    assert log_std_at(half, 512, 0.0) == pytest.approx(-2.0)
+    assert log_std_at(half, 1024, 0.0) == pytest.approx(-3.0)
+    assert log_std_at(half, 2048, 0.0) == pytest.approx(-3.0)
 
 
 def test_gains_vec_env_at_zero_action_is_the_base_law():
@@ -218,6 +223,7 @@ def test_gains_vec_env_at_zero_action_is_the_base_law():
         ({"normalize": {"log_features": 0}}, "log_features must be a positive scale"),
         ({"normalize": {"log_features": 0.01}, "bc_episodes": 4}, "log_features is built for PPO"),
         ({"algo": "sac", "ppo": {"log_std_final": -4}}, "log_std_final .* is built for algo: ppo"),
+        ({"ppo": {"log_std_frac": 0.0}}, r"ppo.log_std_frac must be in \(0, 1\]"),
     ],
 )
 def test_config_schema_refuses_naming_the_key(over, match):

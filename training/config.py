@@ -48,6 +48,9 @@ class PPOConfig:
     #: agent-steps of ``timesteps`` or seconds of ``time_limit_s``, whichever ends first) and is
     #: not learned; ``None`` (default): log σ is a learned parameter
     log_std_final: float | None = None
+    #: the fraction of the run (agent-steps or seconds) over which the σ schedule moves; log σ
+    #: stays at ``log_std_final`` after it (1.0: over the whole run)
+    log_std_frac: float = 1.0
     use_sde: bool = False
     sde_sample_freq: int = -1
     #: ``torch.compile`` the policy's rollout forward pass and the update's ``evaluate_actions``
@@ -143,6 +146,11 @@ class TrainConfig:
         if self.ppo.log_std_final is not None and self.algo != "ppo":
             raise ValueError(
                 "ppo.log_std_final (the σ schedule) is built for algo: ppo; set it to null"
+            )
+        if not 0.0 < self.ppo.log_std_frac <= 1.0:
+            raise ValueError(
+                f"ppo.log_std_frac must be in (0, 1] (the fraction of the run the σ schedule "
+                f"moves over), got {self.ppo.log_std_frac}"
             )
         if self.select not in ("time", "margin"):
             raise ValueError(f"select must be time or margin, got {self.select!r}")

@@ -134,6 +134,7 @@ def build_model(cfg: dict[str, Any], venv: Any, seed: int, tb: str | None):
     if algo == "ppo":
         pk["log_std_init"] = p.pop("log_std_init", 0.0)
         p.pop("log_std_final", None)  # the σ schedule is a callback: _log_std_schedule
+        p.pop("log_std_frac", None)
         if not p.get("use_sde"):
             p.pop("sde_sample_freq", None)
         compiled = p.pop("compile", False)
@@ -368,14 +369,15 @@ def selection_key(s: dict[str, float], margin: float | None = None) -> tuple[flo
 
 def log_std_at(cfg: dict[str, Any], steps: int, elapsed_s: float) -> float:
     """log σ of the σ schedule (``ppo.log_std_final``) after ``steps`` agent-steps and
-    ``elapsed_s`` seconds: linear from ``log_std_init`` to ``log_std_final`` over ``timesteps``
-    or ``time_limit_s``, whichever ends first."""
+    ``elapsed_s`` seconds: linear from ``log_std_init`` to ``log_std_final`` over the first
+    ``log_std_frac`` of ``timesteps`` or of ``time_limit_s``, whichever ends first, then
+    constant."""
     p = cfg["ppo"]
     frac = steps / cfg["timesteps"]
     if cfg.get("time_limit_s"):
         frac = max(frac, elapsed_s / cfg["time_limit_s"])
     a, b = p["log_std_init"], p["log_std_final"]
-    return a + (b - a) * min(frac, 1.0)
+    return a + (b - a) * min(frac / p.get("log_std_frac", 1.0), 1.0)
 
 
 def _log_std_schedule(cfg: dict[str, Any]):
