@@ -4,6 +4,7 @@ evaluates; imitation lowers action error; the config schema coerces or refuses a
 import csv
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -355,6 +356,16 @@ def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_select
     assert [r["validation_margin"] for r in ck] == [float(r["margin"]) for r in evals]
     keys = [(float(r["success_rate"]), float(r["margin"])) for r in evals]
     assert ck[keys.index(max(keys))]["selected"]  # the first best row is best/
+    chosen = [r["steps"] for r in ck if r["selected"]]
+    assert [res["rows"]["learned: g"][0]["selected_steps"]] == chosen
+    from training.report import _target_lines, selected_steps
+
+    shutil.copytree(run / "checkpoints" / "model_0_steps", run / "best", dirs_exist_ok=True)
+    assert selected_steps(run) == 0  # a run whose validation never beat its start is flagged
+    s0 = {**res["rows"]["learned: g"][0], "selected_steps": 0}
+    s0["target"] = res["targets"]["g"][0]
+    (line,) = [x for x in _target_lines({"g": [s0]}, {"g": [run]}, {}) if x.startswith("| g |")]
+    assert "m (best/ is its 0-step network" in line
     assert (tmp_path / "rep" / "checkpoints.png").is_file()
     from training.report import replot  # redraws both figures from table.json and the runs
 

@@ -432,7 +432,8 @@ def _learned_groups(
     which: str,
 ) -> dict[str, list[dict[str, Any]]]:
     """Each group's model of each run on the test seeds, with its margin against ``grid``
-    (``summary["target"]``)."""
+    (``summary["target"]``) and, for ``best/``, the agent-steps it was selected at
+    (``summary["selected_steps"]``)."""
     learned: dict[str, list[dict[str, Any]]] = {}
     for name, runs in groups.items():
         per = []
@@ -440,6 +441,8 @@ def _learned_groups(
             pol = make_policy(str(run_model(r, which)), env_opts)
             s = run_episodes(pol, test, env_opts).summary()
             s["target"] = beats_front(s, grid)
+            if which == "best":
+                s["selected_steps"] = selected_steps(Path(r))
             per.append(s)
             f = s["target"]
             w = f["worst"]
@@ -453,6 +456,22 @@ def _learned_groups(
     return learned
 
 
+def selected_steps(run: Path) -> int | None:
+    """The agent-steps of the checkpoint ``run/best/`` is a copy of (``None``: no such folder);
+    0 means validation never preferred a trained checkpoint to the run's start."""
+    import filecmp
+
+    from .train import checkpoint_folders
+
+    best = Path(run) / "best" / "model.zip"
+    if not best.is_file():
+        return None
+    for steps, f in checkpoint_folders(Path(run)):
+        if filecmp.cmp(f / "model.zip", best, shallow=False):
+            return steps
+    return None
+
+
 def checkpoint_margins(
     env_opts: dict[str, Any],
     groups: dict[str, list[Path]],
@@ -462,8 +481,6 @@ def checkpoint_margins(
     """Every validated checkpoint (``run/checkpoints/model_<steps>_steps/``) of every run on the
     test seeds: its validation margin (``eval.csv``), its test margin against ``grid``, and
     whether it is the run's selected ``best/`` — how well validation picks on the test seeds."""
-    import filecmp
-
     from .train import checkpoint_folders
 
     out: list[dict[str, Any]] = []
@@ -471,13 +488,13 @@ def checkpoint_margins(
         for r in runs:
             curve = _read_curve(Path(r))
             val = dict(zip(curve["timesteps"].astype(int), curve.get("margin", [])))
-            best = Path(r) / "best" / "model.zip"  # a copy of the selected checkpoint's folder
+            chosen = selected_steps(Path(r))
             for steps, f in checkpoint_folders(Path(r)):
                 s = run_episodes(make_policy(str(f), env_opts), test, env_opts).summary()
                 row = {"group": name, "run": Path(r).name, "steps": steps,
                        "validation_margin": float(val.get(steps, np.nan)),
                        "test_margin": beats_front(s, grid)["factor"],
-                       "selected": filecmp.cmp(f / "model.zip", best, shallow=False),
+                       "selected": steps == chosen,
                        **{k: s[k] for k in ("success_rate", "time_to_eps_mean", "energy_mean")}}  # fmt: skip
                 out.append(row)
                 print(f"{name} {row['run']} {steps}: validation margin "
@@ -600,7 +617,7 @@ def _target_lines(
     ]
     entries = []
     for name, per in learned.items():
-        entries += [(name, r.name, s) for r, s in zip(groups[name], per)]
+        entries += [(name, _run_label(r, s), s) for r, s in zip(groups[name], per)]
         if name in means:
             entries.append((name, f"mean of {len(per)} seeds", means[name]))
     entries += [(f"analytic: {n}", "- (not learned)", s) for n, s in (analytic or {}).items()]
@@ -616,6 +633,14 @@ def _target_lines(
             f"{'yes' if f['beats'] else 'no'} |"
         )
     return lines
+
+
+def _run_label(run: Path, s: dict[str, Any]) -> str:
+    """A run's name in the target table, flagged where its ``best/`` is its 0-step network (the
+    start: the base law in the gains space, the clone after imitation)."""
+    if s.get("selected_steps") == 0:
+        return f"{run.name} (best/ is its 0-step network: training never beat its start)"
+    return run.name
 
 
 def _grid_lines(grid: list[dict[str, Any]]) -> list[str]:
