@@ -490,8 +490,10 @@ def test_front_figure_draws_a_one_run_group_once_and_a_group_with_its_mean():
     row = lambda e, t: {"energy_mean": e, "time_to_eps_mean": t}  # noqa: E731
     fig, ax = plt.subplots()
     _draw_learned(ax, {"a": [row(1.0, 2.0)], "b": [row(1.0, 2.0), row(2.0, 3.0)]})
-    labels = ax.get_legend_handles_labels()[1]
+    handles, labels = ax.get_legend_handles_labels()
     plt.close(fig)
+    seeds, mean = handles[1], handles[2].lines[0]  # no seed hides behind the mean's marker
+    assert seeds.get_zorder() > mean.get_zorder() and mean.get_markerfacecolor() == "none"
     assert labels == [
         "learned: a (1 seed)",
         "learned: b, each seed",

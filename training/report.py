@@ -276,7 +276,8 @@ LEARNED_STYLES = [
 
 def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
     """Each learned group: every seed that reached ε, and their mean ± std (a one-run group:
-    its point alone)."""
+    its point alone). The mean's marker is hollow and under the seeds', so no seed hides
+    behind it."""
     for gi, (name, rows) in enumerate(learned.items()):
         e = np.array([r["energy_mean"] for r in rows])
         t = np.array([r["time_to_eps_mean"] for r in rows])
@@ -289,7 +290,7 @@ def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
             ax.plot(e[good], t[good], mk, ms=9, color=col, mec="k", zorder=5,
                     label=f"learned: {name} (1 seed)")  # fmt: skip
             continue
-        ax.plot(e[good], t[good], mk, ms=5, color=col, mec="k", mew=0.5, zorder=5, alpha=0.8,
+        ax.plot(e[good], t[good], mk, ms=5, color=col, mec="k", mew=0.5, zorder=6, alpha=0.9,
                 label=f"learned: {name}, each seed")  # fmt: skip
         ax.errorbar(
             e[good].mean(),
@@ -297,9 +298,10 @@ def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
             xerr=e[good].std(),
             yerr=t[good].std(),
             fmt=mk,
-            ms=9,
+            ms=11,
+            mfc="none",
+            mew=1.8,
             color=col,
-            mec="k",
             capsize=4,
             zorder=5,
             label=f"learned: {name} (mean ± std, {ng} seeds)",
