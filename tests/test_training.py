@@ -225,6 +225,7 @@ def test_gains_vec_env_at_zero_action_is_the_base_law():
         ({"normalize": {"log_features": 0.01}, "bc_episodes": 4}, "log_features is built for PPO"),
         ({"algo": "sac", "ppo": {"log_std_final": -4}}, "log_std_final .* is built for algo: ppo"),
         ({"ppo": {"log_std_frac": 0.0}}, r"ppo.log_std_frac must be in \(0, 1\]"),
+        ({"tries": 11}, "tries must be 1-10"),
     ],
 )
 def test_config_schema_refuses_naming_the_key(over, match):
@@ -337,6 +338,39 @@ def test_tanh_activation_matches_torch_tanh_in_value_and_gradient():
     model = build_model(_cfg(), make_vec_env(_cfg(), 0), seed=0, tb=None)
     acts = [m for m in model.policy.modules() if isinstance(m, (Tanh, torch.nn.Tanh))]
     assert acts and all(isinstance(m, Tanh) for m in acts)
+
+
+def test_tries_train_independent_runs_and_keep_the_best_on_validation(tmp_path):
+    """``tries: 2``: two tries with their own episodes and torch seed, each with half the time
+    limit; the run's best/, eval.csv and checkpoints are the try that ranks first on validation
+    (best_validation); --resume of such a run is refused before any work."""
+    from training.train import best_validation
+
+    env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
+    cfg = _cfg(env=env, bc_episodes=0, timesteps=2048, select="margin", tries=2)
+    cfg["time_limit_s"] = 600.0
+    out = tmp_path / "t"
+    train(cfg, out, seed=3, progress=False)
+    info = json.loads((out / "tries.json").read_text())
+    subs = [out / "tries" / f"try-{i}" for i in range(2)]
+    keys = [best_validation(s, cfg)[1] for s in subs]
+    assert info["chosen"] == keys.index(max(keys))
+    src = subs[info["chosen"]]
+    assert (out / "best" / "model.zip").read_bytes() == (src / "best" / "model.zip").read_bytes()
+    assert (out / "eval.csv").read_text() == (src / "eval.csv").read_text()
+    assert [f.name for _, f in checkpoint_folders(out)] == [
+        f.name for _, f in checkpoint_folders(src)
+    ]
+    for s in subs:  # each try: one run of the recipe with its share of the time limit
+        c = json.loads((s / "config.json").read_text())
+        assert (c["tries"], c["time_limit_s"], c["seed"]) == (1, 300.0, 3)
+    a, b = (s / "checkpoints" / "model_0_steps" / "model.zip" for s in subs)
+    assert a.read_bytes() != b.read_bytes()  # their own torch seeds: different start networks
+    e0, e1 = (list(csv.DictReader(open(s / "eval.csv")))[-1]["return_mean"] for s in subs)
+    assert e0 != e1
+    with pytest.raises(ValueError, match="--resume continues one run, and tries is 2"):
+        train(cfg, tmp_path / "r", seed=3, resume=str(out / "best"), progress=False)
+    assert not (tmp_path / "r").exists()
 
 
 def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_selected(tmp_path):
@@ -819,7 +853,14 @@ def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
     sw_new = load_config(DEFAULT.with_name("switching_overlap.yaml"))
     sw_old = load_config(DEFAULT.with_name("switching_scale.yaml"))
     assert sw_new == {**sw_old, "ppo": {**sw_old["ppo"], "n_epochs": 2, "overlap": True}}
-    overlapped = ("default.yaml", "fixed_overlap.yaml", "switching_overlap.yaml")
+    sw_tries = load_config(DEFAULT.with_name("switching_tries.yaml"))
+    assert sw_tries == {**sw_new, "tries": 2}  # switching_overlap.yaml, twice in one run
+    overlapped = (
+        "default.yaml",
+        "fixed_overlap.yaml",
+        "switching_overlap.yaml",
+        "switching_tries.yaml",
+    )
     for path in DEFAULT.parent.glob("*.yaml"):
         if path.name not in overlapped:
             assert not load_config(path)["ppo"]["overlap"], path.name

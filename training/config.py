@@ -118,6 +118,10 @@ class TrainConfig:
     #: validation episodes); ``None`` (default): the training env's ``max_cycles``
     eval_max_cycles: int | None = None
     time_limit_s: float | None = None
+    #: independent tries of the whole recipe in one run (try i: its own training episodes and
+    #: torch seed; each with ``time_limit_s / tries``); the try whose ``best/`` ranks first on
+    #: validation is the run (``training.train._train_tries``)
+    tries: int = 1
     #: torch threads for the policy's forward passes and the PPO update (the env steps on its own)
     threads: int = 1
     #: checkpoint selection on validation: ``time`` (success, then time to ε) or ``margin``
@@ -134,6 +138,11 @@ class TrainConfig:
         for name in ("num_envs", "timesteps", "eval_every", "eval_episodes", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 1 <= self.tries <= 10:
+            raise ValueError(
+                f"tries must be 1-10 (try i's training episodes start 1,000·i seeds into the "
+                f"seed's block of 10,000), got {self.tries}"
+            )
         if self.eval_max_cycles is not None and self.eval_max_cycles < 1:
             raise ValueError(
                 f"eval_max_cycles must be >= 1 env steps or null, got {self.eval_max_cycles}"

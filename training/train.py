@@ -69,14 +69,19 @@ def _log_features_wrapper(venv: Any, scale: float) -> Any:
     return LogFeatures(venv)
 
 
-def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True):
+#: seeds between two tries' training episodes inside a seed's block of 10,000 (``tries``)
+TRY_STRIDE = 1_000
+
+
+def make_vec_env(cfg: dict[str, Any], seed: int, normalize: bool = True, attempt: int = 0):
     """The training VecEnv: every agent of every env one slot (the env applies the ``action=``
     map), then VecMonitor, :func:`~baselines.policies.log_features` (``normalize.log_features``)
-    and (``cfg["normalize"]``) VecNormalize on top."""
+    and (``cfg["normalize"]``) VecNormalize on top. Its episodes start at seed
+    ``10_000·seed + 1_000·attempt`` of the training split (``attempt``: the try, ``tries``)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     venv = SetAggVecEnv(num_envs=cfg["num_envs"], **dict(cfg["env"]))
-    venv.seed(SEED_SPLITS["train"] + 10_000 * seed)
+    venv.seed(SEED_SPLITS["train"] + 10_000 * seed + TRY_STRIDE * attempt)
     venv = VecMonitor(venv)
     nz = cfg.get("normalize") or {}
     if nz.get("log_features") is not None:
@@ -496,11 +501,21 @@ def train(
     seed: int = 0,
     resume: str | None = None,
     progress: bool = True,
+    attempt: int = 0,
 ) -> Path:
     """Train, evaluate periodically; write ``model.zip`` (final) and ``best/`` (the model folder
     selected on validation: ``model.zip``, ``vecnormalize.pkl``, ``config.yaml``), ``eval.csv``
-    and ``train_info.json``."""
+    and ``train_info.json``. ``tries`` > 1: :func:`_train_tries`; ``attempt``: which try this
+    is (its training episodes and torch seed)."""
     import torch as th
+
+    if cfg["tries"] > 1:
+        if resume:
+            raise ValueError(
+                f"--resume continues one run, and tries is {cfg['tries']}: resume a try's "
+                "folder (runs/NAME/tries/try-<i>/...) with --set tries=1"
+            )
+        return _train_tries(cfg, out, seed, progress)
 
     th.set_num_threads(cfg["threads"])
     if cfg["algo"] == "ppo" and cfg["ppo"]["overlap"] and cfg["threads"] > 1:
@@ -515,7 +530,7 @@ def train(
     make_core(cfg["env"], 1)  # validate the env options (action= included) before any work
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
-    venv = make_vec_env(cfg, seed)
+    venv = make_vec_env(cfg, seed, attempt=attempt)
     n_slots = venv.num_envs
     tb = _tensorboard_dir(out)
     t_start = time.time()
@@ -525,7 +540,7 @@ def train(
         if cfg["algo"] == "ppo":
             _ppo_passes(model, cfg["ppo"]["compile"], cfg["ppo"]["overlap"])
     else:
-        model = build_model(cfg, venv, seed, tb)
+        model = build_model(cfg, venv, seed + TRY_STRIDE * attempt, tb)
         torque = (cfg["env"].get("action") or "torque") in ("torque", {"type": "torque"})
         if cfg["bc_episodes"] > 0 and torque:
             info["bc"] = _warm_start(model, cfg, seed, progress, t_start)
@@ -552,6 +567,67 @@ def train(
     return out / "model.zip"
 
 
+def best_validation(run: Path, cfg: dict[str, Any]) -> tuple[dict[str, float], tuple]:
+    """The ``eval.csv`` row of a run's ``best/`` and its :func:`selection_key` (the first row
+    with the largest key, as the validation callback keeps it)."""
+    import numpy as np
+
+    with open(run / "eval.csv") as f:
+        rows = [{k: float(v) if v else np.nan for k, v in r.items()} for r in csv.DictReader(f)]
+    margin = cfg.get("select") == "margin"
+    keys = [selection_key(r, r.get("margin") if margin else None) for r in rows]
+    i = keys.index(max(keys))
+    return rows[i], keys[i]
+
+
+def _train_tries(cfg: dict[str, Any], out: Path, seed: int, progress: bool) -> Path:
+    """``tries``: the recipe trained ``tries`` times into ``out/tries/try-<i>/`` (try i: training
+    episodes 1,000·i seeds further into the seed's block, torch seed ``seed + 1000·i``, a
+    ``time_limit_s / tries`` share of the time limit); the try whose ``best/`` ranks first on
+    validation (:func:`best_validation`) is the run: its ``best/``, final model, statistics,
+    ``eval.csv`` and ``checkpoints/`` are copied into ``out``; ``out/tries.json`` lists every
+    try."""
+    n = cfg["tries"]
+    one = {**cfg, "tries": 1}
+    if cfg.get("time_limit_s"):
+        one["time_limit_s"] = cfg["time_limit_s"] / n
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
+    t0 = time.time()
+    tries: list[dict[str, Any]] = []
+    for i in range(n):
+        sub = out / "tries" / f"try-{i}"
+        print(f"try {i + 1} of {n}: {sub}", flush=True)
+        train(one, sub, seed=seed, progress=progress, attempt=i)
+        row, key = best_validation(sub, cfg)
+        info = json.loads((sub / "train_info.json").read_text())
+        tries.append({"try": i, "folder": f"tries/try-{i}", "best_timesteps": int(row["timesteps"]),
+                      **{k: row[k] for k in ("success_rate", "time_to_eps_mean", "energy_mean")},
+                      "margin": row.get("margin"), "wall_s": info["wall_s"],
+                      "timesteps": info["timesteps"]})  # fmt: skip
+    keys = [best_validation(out / t["folder"], cfg)[1] for t in tries]
+    chosen = keys.index(max(keys))
+    src = out / tries[chosen]["folder"]
+    for name in ("best", "checkpoints"):
+        shutil.rmtree(out / name, ignore_errors=True)
+        shutil.copytree(src / name, out / name)
+    for name in ("model.zip", "vecnormalize.pkl", "eval.csv"):
+        if (src / name).is_file():
+            shutil.copy2(src / name, out / name)
+    info = {"wall_s": time.time() - t0, "timesteps": sum(t["timesteps"] for t in tries),
+            "tries": n, "chosen": chosen}  # fmt: skip
+    (out / "train_info.json").write_text(json.dumps(info, indent=2))
+    (out / "tries.json").write_text(
+        json.dumps(json_clean({"chosen": chosen, "tries": tries}), indent=2)
+    )
+    for t in tries:
+        print(f"try {t['try']}: best on validation at {t['best_timesteps']} agent-steps, success "
+              f"{t['success_rate']:.2f}, time to eps {fmt(t['time_to_eps_mean'])} s, margin "
+              f"{fmt(t['margin'])}" + ("  <- the run's" if t["try"] == chosen else ""))  # fmt: skip
+    print(f"done in {info['wall_s']:.0f} s ({n} tries): {out / 'best'} is try {chosen}'s best/")
+    return out / "model.zip"
+
+
 #: command-line flags that each set one training-config key: (flag, key, type, help)
 CONFIG_FLAGS = (
     ("--timesteps", "timesteps", int, "agent-steps"),
@@ -566,6 +642,7 @@ CONFIG_FLAGS = (
     ("--eval-every", "eval_every", int, "agent-steps between validation evaluations"),
     ("--eval-episodes", "eval_episodes", int, "validation episodes per evaluation"),
     ("--time-limit", "time_limit_s", float, "seconds of training before a clean stop"),
+    ("--tries", "tries", int, "independent tries of the recipe; the best on validation is kept"),
     ("--threads", "threads", int, "torch threads"),
 )
 
