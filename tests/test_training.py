@@ -5,6 +5,7 @@ import csv
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -400,6 +401,13 @@ def test_report_checkpoints_evaluates_every_validated_model_and_marks_the_select
     s0["target"] = res["targets"]["g"][0]
     (line,) = [x for x in _target_lines({"g": [s0]}, {"g": [run]}, {}) if x.startswith("| g |")]
     assert "m (best/ is its 0-step network" in line
+    from training.report import run_names  # runs of one folder name read apart by their parents
+
+    assert run_names([Path("r/s1/tries/try-0"), Path("r/s2/tries/try-0")]) == [
+        "s1/tries/try-0",
+        "s2/tries/try-0",
+    ]
+    assert run_names([Path("runs/a"), Path("runs/b")]) == ["a", "b"]
     assert (tmp_path / "rep" / "checkpoints.png").is_file()
     from training.report import replot  # redraws both figures from table.json and the runs
 

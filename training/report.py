@@ -439,7 +439,7 @@ def _learned_groups(
     learned: dict[str, list[dict[str, Any]]] = {}
     for name, runs in groups.items():
         per = []
-        for r in runs:
+        for r, label in zip(runs, run_names(runs)):
             pol = make_policy(str(run_model(r, which)), env_opts)
             s = run_episodes(pol, test, env_opts).summary()
             s["target"] = beats_front(s, grid)
@@ -449,7 +449,7 @@ def _learned_groups(
             f = s["target"]
             w = f["worst"]
             print(
-                f"{name} {r.name}: success {s['success_rate']:.2f}, time to eps "
+                f"{name} {label}: success {s['success_rate']:.2f}, time to eps "
                 f"{fmt(s['time_to_eps_mean'])} s, energy {fmt(s['energy_mean'])}; margin against "
                 f"the front {fmt(f['factor'])} (limited by {w['spec'] if w else '-'})",
                 flush=True,
@@ -487,13 +487,13 @@ def checkpoint_margins(
 
     out: list[dict[str, Any]] = []
     for name, runs in groups.items():
-        for r in runs:
+        for r, label in zip(runs, run_names(runs)):
             curve = _read_curve(Path(r))
             val = dict(zip(curve["timesteps"].astype(int), curve.get("margin", [])))
             chosen = selected_steps(Path(r))
             for steps, f in checkpoint_folders(Path(r)):
                 s = run_episodes(make_policy(str(f), env_opts), test, env_opts).summary()
-                row = {"group": name, "run": Path(r).name, "steps": steps,
+                row = {"group": name, "run": label, "steps": steps,
                        "validation_margin": float(val.get(steps, np.nan)),
                        "test_margin": beats_front(s, grid)["factor"],
                        "selected": steps == chosen,
@@ -619,7 +619,7 @@ def _target_lines(
     ]
     entries = []
     for name, per in learned.items():
-        entries += [(name, _run_label(r, s), s) for r, s in zip(groups[name], per)]
+        entries += [(name, _run_label(n, s), s) for n, s in zip(run_names(groups[name]), per)]
         if name in means:
             entries.append((name, f"mean of {len(per)} seeds", means[name]))
     entries += [(f"analytic: {n}", "- (not learned)", s) for n, s in (analytic or {}).items()]
@@ -637,12 +637,23 @@ def _target_lines(
     return lines
 
 
-def _run_label(run: Path, s: dict[str, Any]) -> str:
+def run_names(runs: list[Path]) -> list[str]:
+    """Each run's name in tables: its folder name, or as many trailing path parts as make the
+    names of ``runs`` distinct (``swtries-s11/tries/try-0``)."""
+    parts = [Path(r).parts for r in runs]
+    for k in range(1, max((len(p) for p in parts), default=1) + 1):
+        names = ["/".join(p[-k:]) for p in parts]
+        if len(set(names)) == len(names):
+            return names
+    return ["/".join(p) for p in parts]
+
+
+def _run_label(name: str, s: dict[str, Any]) -> str:
     """A run's name in the target table, flagged where its ``best/`` is its 0-step network (the
     start: the base law in the gains space, the clone after imitation)."""
     if s.get("selected_steps") == 0:
-        return f"{run.name} (best/ is its 0-step network: training never beat its start)"
-    return run.name
+        return f"{name} (best/ is its 0-step network: training never beat its start)"
+    return name
 
 
 def _grid_lines(grid: list[dict[str, Any]]) -> list[str]:
