@@ -595,17 +595,18 @@ def _train_tries(cfg: dict[str, Any], out: Path, seed: int, progress: bool) -> P
     (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
     t0 = time.time()
     tries: list[dict[str, Any]] = []
+    keys: list[tuple] = []
     for i in range(n):
         sub = out / "tries" / f"try-{i}"
         print(f"try {i + 1} of {n}: {sub}", flush=True)
         train(one, sub, seed=seed, progress=progress, attempt=i)
         row, key = best_validation(sub, cfg)
+        keys.append(key)
         info = json.loads((sub / "train_info.json").read_text())
         tries.append({"try": i, "folder": f"tries/try-{i}", "best_timesteps": int(row["timesteps"]),
                       **{k: row[k] for k in ("success_rate", "time_to_eps_mean", "energy_mean")},
                       "margin": row.get("margin"), "wall_s": info["wall_s"],
                       "timesteps": info["timesteps"]})  # fmt: skip
-    keys = [best_validation(out / t["folder"], cfg)[1] for t in tries]
     chosen = keys.index(max(keys))
     src = out / tries[chosen]["folder"]
     for name in ("best", "checkpoints"):
