@@ -382,7 +382,7 @@ def log_std_at(cfg: dict[str, Any], steps: int, elapsed_s: float) -> float:
     if cfg.get("time_limit_s"):
         frac = max(frac, elapsed_s / cfg["time_limit_s"])
     a, b = p["log_std_init"], p["log_std_final"]
-    return a + (b - a) * min(frac / p.get("log_std_frac", 1.0), 1.0)
+    return a + (b - a) * min(frac / p["log_std_frac"], 1.0)
 
 
 def _log_std_schedule(cfg: dict[str, Any]):
@@ -528,8 +528,7 @@ def train(
     from baselines.evaluate import make_core
 
     make_core(cfg["env"], 1)  # validate the env options (action= included) before any work
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
+    _write_run_config(out, cfg, seed)
     venv = make_vec_env(cfg, seed, attempt=attempt)
     n_slots = venv.num_envs
     tb = _tensorboard_dir(out)
@@ -567,6 +566,12 @@ def train(
     return out / "model.zip"
 
 
+def _write_run_config(out: Path, cfg: dict[str, Any], seed: int) -> None:
+    """``out/config.json``: the run's whole config and seed, written before any training."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
+
+
 def best_validation(run: Path, cfg: dict[str, Any]) -> tuple[dict[str, float], tuple]:
     """The ``eval.csv`` row of a run's ``best/`` and its :func:`selection_key` (the first row
     with the largest key, as the validation callback keeps it)."""
@@ -591,8 +596,7 @@ def _train_tries(cfg: dict[str, Any], out: Path, seed: int, progress: bool) -> P
     one = {**cfg, "tries": 1}
     if cfg.get("time_limit_s"):
         one["time_limit_s"] = cfg["time_limit_s"] / n
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps({**cfg, "seed": seed}, indent=2, default=str))
+    _write_run_config(out, cfg, seed)
     t0 = time.time()
     tries: list[dict[str, Any]] = []
     keys: list[tuple] = []
