@@ -98,6 +98,38 @@ class NormalizeConfig:
 
 
 @dataclass
+class SelectGrid:
+    """The analytic front that ``select: margin`` ranks checkpoints against
+    (``baselines.evaluate.analytic_front`` on the validation seeds): ``k`` and ``position_gain``
+    (null: the issue's grid, ``K_GRID`` × ``GAIN_GRID``) and ``law``, more law parameters with
+    their values (``{R: [0.5, 0.75]}``: control3's barrier radius)."""
+
+    k: list[float] | None = None
+    position_gain: list[float] | None = None
+    law: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("k", "position_gain"):
+            v = getattr(self, name)
+            if v is not None and (not v or min(v) <= 0):
+                raise ValueError(
+                    f"{name} must be a non-empty list of positive numbers or null "
+                    f"(the issue's grid), got {v!r}"
+                )
+        for name, v in self.law.items():
+            ok = isinstance(v, list | tuple) and len(v) > 0
+            ok = ok and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in v
+            )
+            if not ok:
+                raise ValueError(
+                    f"law.{name} must be a non-empty list of finite numbers "
+                    f"(e.g. [0.5, 0.75]), got {v!r}"
+                )
+
+
+@dataclass
 class TrainConfig:
     """Everything ``python -m training.train`` reads (README "Training")."""
 
@@ -127,6 +159,7 @@ class TrainConfig:
     #: checkpoint selection on validation: ``time`` (success, then time to ε) or ``margin``
     #: (success, then the margin against the analytic front on the validation seeds)
     select: str = "time"
+    select_grid: SelectGrid = field(default_factory=SelectGrid)
     env: dict[str, Any] = field(default_factory=dict)
     normalize: NormalizeConfig = field(default_factory=NormalizeConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)

@@ -312,7 +312,7 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
                 from baselines.evaluate import analytic_front
 
                 t = time.time()
-                self.grid = analytic_front(env_opts, seeds)
+                self.grid = analytic_front(env_opts, seeds, **select_front_args(cfg))
                 print(f"analytic front on validation seeds: {time.time() - t:.0f} s", flush=True)
             self._evaluate()
 
@@ -360,6 +360,37 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             return True
 
     return EvalVsExpert()
+
+
+def select_front_args(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``analytic_front``'s grid arguments from the config's ``select_grid`` (the front that
+    ``select: margin`` ranks checkpoints against)."""
+    g = cfg["select_grid"]
+    out: dict[str, Any] = {}
+    if g["k"] is not None:
+        out["k_grid"] = tuple(g["k"])
+    if g["position_gain"] is not None:
+        out["gain_grid"] = tuple(g["position_gain"])
+    if g["law"]:
+        out["law_grid"] = {name: tuple(v) for name, v in g["law"].items()}
+    return out
+
+
+def _check_select_grid(cfg: dict[str, Any]) -> None:
+    """Every law of the selection front accepts ``select_grid.law``'s parameters (before any
+    work): one expert per law at the grid's first values."""
+    law = cfg["select_grid"]["law"]
+    if cfg["select"] != "margin" or not law:
+        return
+    from baselines.evaluate import front_laws, make_core
+    from baselines.policies import expert_from_params
+
+    env = make_core({**cfg["env"], "action": "torque"}, 1)
+    for name in front_laws(cfg["env"]):
+        try:
+            expert_from_params(env, {"law": name, **{p: v[0] for p, v in law.items()}})
+        except ValueError as exc:
+            raise ValueError(f"select_grid.law: {exc}") from None
 
 
 def selection_key(s: dict[str, float], margin: float | None = None) -> tuple[float, ...]:
@@ -528,6 +559,7 @@ def train(
     from baselines.evaluate import make_core
 
     make_core(cfg["env"], 1)  # validate the env options (action= included) before any work
+    _check_select_grid(cfg)
     _write_run_config(out, cfg, seed)
     venv = make_vec_env(cfg, seed, attempt=attempt)
     n_slots = venv.num_envs
