@@ -275,16 +275,52 @@ def test_seed_splits_disjoint():
     assert not (a & b or b & c or a & c)
 
 
-def test_select_by_margin_against_the_validation_front(tmp_path):
+def test_select_by_margin_against_the_validation_front(tmp_path, monkeypatch):
     import csv
 
+    import baselines.evaluate as ev
+
+    seen = []
+    front = ev.analytic_front
+    monkeypatch.setattr(ev, "analytic_front", lambda *a, **k: seen.append(k) or front(*a, **k))
     env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
     out = tmp_path / "m"
-    train(_cfg(env=env, bc_episodes=0, timesteps=1024, select="margin"), out, progress=False)
+    grid = {"k": [1.0, 2.0], "position_gain": [2.0], "law": {}}
+    cfg = _cfg(env=env, bc_episodes=0, timesteps=1024, select="margin", select_grid=grid)
+    train(cfg, out, progress=False)
     rows = list(csv.DictReader(open(out / "eval.csv")))
     assert all("margin" in r and r["margin"] != "" for r in rows)
+    assert seen == [{"k_grid": (1.0, 2.0), "gain_grid": (2.0,)}]  # select_grid's front
     with pytest.raises(ValueError, match="select must be time or margin"):
         load_config(select="energy")
+
+
+def test_select_grid_sets_the_selection_front_and_refuses_bad_grids(monkeypatch):
+    """``select_grid`` is the grid ``select: margin`` hands ``analytic_front``; a bad grid or a
+    law parameter no front law has is a ValueError naming the key, before any work."""
+    from training import train as tr
+
+    cfg = load_config(
+        select="margin", select_grid={"k": [2], "position_gain": [0.5, 1], "law": {"R": [0.5]}}
+    )
+    assert tr.select_front_args(cfg) == {
+        "k_grid": (2.0,), "gain_grid": (0.5, 1.0), "law_grid": {"R": (0.5,)}
+    }  # fmt: skip
+    assert tr.select_front_args(load_config()) == {}  # the issue's grid
+    for bad, match in (
+        ({"k": []}, "select_grid.k must be a non-empty"),
+        ({"position_gain": [0]}, "select_grid.position_gain must be"),
+        ({"law": {"R": 0.5}}, "select_grid.law.R must be a non-empty list"),
+        ({"law": {"R": [math.nan]}}, "select_grid.law.R must be"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            load_config(select_grid=bad)
+    cfg = load_config(
+        "training/configs/collision.yaml", select="margin", select_grid={"law": {"Rx": [1.0]}}
+    )
+    monkeypatch.setattr(tr, "make_vec_env", lambda *a, **k: pytest.fail("work before the check"))
+    with pytest.raises(ValueError, match=r"select_grid.law: .*unknown parameter.*'Rx'"):
+        tr.train(cfg, Path("/nonexistent/never-written"), progress=False)
 
 
 def test_selection_breaks_a_tie_of_margins_by_time():
