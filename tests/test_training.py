@@ -377,17 +377,25 @@ def test_tanh_activation_matches_torch_tanh_in_value_and_gradient():
     assert acts and all(isinstance(m, Tanh) for m in acts)
 
 
-def test_tries_train_independent_runs_and_keep_the_best_on_validation(tmp_path):
+def test_tries_train_independent_runs_and_keep_the_best_on_validation(tmp_path, monkeypatch):
     """``tries: 2``: two tries with their own episodes and torch seed, each with half the time
-    limit; the run's best/, eval.csv and checkpoints are the try that ranks first on validation
-    (best_validation); --resume of such a run is refused before any work."""
+    limit, the validation front computed once for both; the run's best/, eval.csv and
+    checkpoints are the try that ranks first on validation (best_validation); --resume of such a
+    run is refused before any work."""
+    import baselines.evaluate as ev
     from training.train import best_validation
 
+    fronts = []
+    front = ev.analytic_front
+    monkeypatch.setattr(ev, "analytic_front", lambda *a, **kw: fronts.append(1) or front(*a, **kw))
     env = {**ENV, "action": {"type": "gains", "law": "control2", "k": 2, "position_gain": 2}}
     cfg = _cfg(env=env, bc_episodes=0, timesteps=2048, select="margin", tries=2)
     cfg["time_limit_s"] = 600.0
     out = tmp_path / "t"
     train(cfg, out, seed=3, progress=False)
+    assert len(fronts) == 1  # the same validation episodes: one front for both tries
+    margins = [list(csv.DictReader(open(out / "tries" / f"try-{i}" / "eval.csv"))) for i in (0, 1)]
+    assert all(r["margin"] not in ("", None) for rows in margins for r in rows)
     info = json.loads((out / "tries.json").read_text())
     subs = [out / "tries" / f"try-{i}" for i in range(2)]
     keys = [best_validation(s, cfg)[1] for s in subs]
@@ -899,11 +907,14 @@ def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
     assert sw_new == {**sw_old, "ppo": {**sw_old["ppo"], "n_epochs": 2, "overlap": True}}
     sw_tries = load_config(DEFAULT.with_name("switching_tries.yaml"))
     assert sw_tries == {**sw_new, "tries": 2}  # switching_overlap.yaml, twice in one run
+    sw_tries3 = load_config(DEFAULT.with_name("switching_tries3.yaml"))
+    assert sw_tries3 == {**sw_new, "tries": 3}  # the same, three times
     overlapped = (
         "default.yaml",
         "fixed_overlap.yaml",
         "switching_overlap.yaml",
         "switching_tries.yaml",
+        "switching_tries3.yaml",
     )
     for path in DEFAULT.parent.glob("*.yaml"):
         if path.name not in overlapped:

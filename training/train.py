@@ -282,8 +282,14 @@ def _rng_kept() -> Iterator[None]:
         random.setstate(states[2])
 
 
-def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
+def _callback(
+    cfg: dict[str, Any], out: Path, n_slots: int, seed: int, refs: dict[str, Any] | None = None
+):
+    """The validation callback; ``refs`` holds the expert's validation summary and the analytic
+    front once computed (filled on first use; ``_train_tries`` hands one to every try)."""
     from stable_baselines3.common.callbacks import BaseCallback
+
+    refs = {} if refs is None else refs
 
     env_opts = validation_env(cfg)
     seeds = split_seeds("validation", cfg["eval_episodes"])
@@ -301,7 +307,10 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             self.t0 = time.time()
             self.best: tuple[float, float] | None = None
             self.rows: list[dict[str, float]] = []
-            self.expert = run_episodes(make_policy("expert", env_opts), seeds, env_opts).summary()
+            if "expert" not in refs:
+                pol = make_policy("expert", env_opts)
+                refs["expert"] = run_episodes(pol, seeds, env_opts).summary()
+            self.expert = refs["expert"]
             print(
                 f"expert on validation seeds: success {self.expert['success_rate']:.2f}, "
                 f"time to eps {fmt(self.expert['time_to_eps_mean'])} s",
@@ -311,9 +320,15 @@ def _callback(cfg: dict[str, Any], out: Path, n_slots: int, seed: int):
             if cfg.get("select") == "margin":
                 from baselines.evaluate import analytic_front
 
-                t = time.time()
-                self.grid = analytic_front(env_opts, seeds, **select_front_args(cfg))
-                print(f"analytic front on validation seeds: {time.time() - t:.0f} s", flush=True)
+                if "grid" in refs:
+                    print("analytic front on validation seeds: the first try's", flush=True)
+                else:
+                    t = time.time()
+                    refs["grid"] = analytic_front(env_opts, seeds, **select_front_args(cfg))
+                    print(
+                        f"analytic front on validation seeds: {time.time() - t:.0f} s", flush=True
+                    )
+                self.grid = refs["grid"]
             self._evaluate()
 
         def _policy(self, deterministic: bool) -> SB3Policy:
@@ -533,11 +548,13 @@ def train(
     resume: str | None = None,
     progress: bool = True,
     attempt: int = 0,
+    refs: dict[str, Any] | None = None,
 ) -> Path:
     """Train, evaluate periodically; write ``model.zip`` (final) and ``best/`` (the model folder
     selected on validation: ``model.zip``, ``vecnormalize.pkl``, ``config.yaml``), ``eval.csv``
     and ``train_info.json``. ``tries`` > 1: :func:`_train_tries`; ``attempt``: which try this
-    is (its training episodes and torch seed)."""
+    is (its training episodes and torch seed); ``refs``: the validation references of an
+    earlier try of the same run (the expert's summary, the analytic front), reused."""
     import torch as th
 
     if cfg["tries"] > 1:
@@ -576,7 +593,7 @@ def train(
         if cfg["bc_episodes"] > 0 and torque:
             info["bc"] = _warm_start(model, cfg, seed, progress, t_start)
     remaining = cfg["timesteps"] - (model.num_timesteps if resume else 0)
-    callback = _callback(cfg, out, n_slots, seed)
+    callback = _callback(cfg, out, n_slots, seed, refs)
     if cfg["algo"] == "ppo" and cfg["ppo"]["log_std_final"] is not None:
         from stable_baselines3.common.callbacks import CallbackList
 
@@ -623,7 +640,8 @@ def _train_tries(cfg: dict[str, Any], out: Path, seed: int, progress: bool) -> P
     ``time_limit_s / tries`` share of the time limit); the try whose ``best/`` ranks first on
     validation (:func:`best_validation`) is the run: its ``best/``, final model, statistics,
     ``eval.csv`` and ``checkpoints/`` are copied into ``out``; ``out/tries.json`` lists every
-    try."""
+    try. The validation episodes are the same for every try, so the expert's validation and the
+    analytic front are computed once, in the first try's time."""
     n = cfg["tries"]
     one = {**cfg, "tries": 1}
     if cfg.get("time_limit_s"):
@@ -632,10 +650,11 @@ def _train_tries(cfg: dict[str, Any], out: Path, seed: int, progress: bool) -> P
     t0 = time.time()
     tries: list[dict[str, Any]] = []
     keys: list[tuple] = []
+    refs: dict[str, Any] = {}
     for i in range(n):
         sub = out / "tries" / f"try-{i}"
         print(f"try {i + 1} of {n}: {sub}", flush=True)
-        train(one, sub, seed=seed, progress=progress, attempt=i)
+        train(one, sub, seed=seed, progress=progress, attempt=i, refs=refs)
         row, key = best_validation(sub, cfg)
         keys.append(key)
         info = json.loads((sub / "train_info.json").read_text())
