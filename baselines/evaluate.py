@@ -197,6 +197,26 @@ def rank_key(s: dict[str, float]) -> tuple[float, float]:
     return (s["success_rate"], -(t if np.isfinite(t) else 1e9))
 
 
+def check_front(
+    env_options: dict[str, Any],
+    laws: list[str] | None = None,
+    law_grid: dict[str, Any] | None = None,
+    env: BatchCore | None = None,
+) -> list[dict[str, Any]]:
+    """Every front law (``laws``, or the scenario's) accepts every ``law_grid`` combination: a
+    ``ValueError`` naming the parameter otherwise, before any episode. Returns the
+    combinations (``[{}]`` without a law grid)."""
+    env = env or make_core({**env_options, "action": "torque"}, 1)
+    names = list(law_grid or {})
+    extras = [
+        dict(zip(names, v, strict=True)) for v in itertools.product(*(law_grid or {}).values())
+    ]
+    for law in laws or front_laws(env_options):
+        for extra in extras:
+            expert_from_params(env, {"law": law, **extra})
+    return extras
+
+
 def analytic_front(
     env_options: dict[str, Any],
     seeds: list[int],
@@ -208,12 +228,10 @@ def analytic_front(
 ) -> list[dict[str, Any]]:
     """Every applicable law over ``k × position_gain`` (× every ``law_grid`` parameter, e.g.
     ``{"R": (0.5, 1, 2)}`` for control3's barrier radius) on the same ``seeds`` (torque action
-    space): rows ``{"law", "k", "position_gain", "spec", "law_params", **summary}``."""
+    space): rows ``{"law", "k", "position_gain", "spec", "law_params", **summary}``. Every
+    law's parameters are checked (:func:`check_front`) before the first episode."""
     env = make_core({**env_options, "action": "torque"}, 1)
-    names = list(law_grid or {})
-    extras = [
-        dict(zip(names, v, strict=True)) for v in itertools.product(*(law_grid or {}).values())
-    ]
+    extras = check_front(env_options, laws, law_grid, env)
     rows = []
     for law in laws or front_laws(env_options):
         for extra in extras:

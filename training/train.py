@@ -392,20 +392,16 @@ def select_front_args(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def _check_select_grid(cfg: dict[str, Any]) -> None:
-    """Every law of the selection front accepts ``select_grid.law``'s parameters (before any
-    work): one expert per law at the grid's first values."""
-    law = cfg["select_grid"]["law"]
-    if cfg["select"] != "margin" or not law:
+    """Every law of the selection front accepts ``select_grid.law``'s parameters, before any
+    work (``baselines.evaluate.check_front``)."""
+    if cfg["select"] != "margin" or not cfg["select_grid"]["law"]:
         return
-    from baselines.evaluate import front_laws, make_core
-    from baselines.policies import expert_from_params
+    from baselines.evaluate import check_front
 
-    env = make_core({**cfg["env"], "action": "torque"}, 1)
-    for name in front_laws(cfg["env"]):
-        try:
-            expert_from_params(env, {"law": name, **{p: v[0] for p, v in law.items()}})
-        except ValueError as exc:
-            raise ValueError(f"select_grid.law: {exc}") from None
+    try:
+        check_front(cfg["env"], law_grid=select_front_args(cfg)["law_grid"])
+    except ValueError as exc:
+        raise ValueError(f"select_grid.law: {exc}") from None
 
 
 def selection_key(s: dict[str, float], margin: float | None = None) -> tuple[float, ...]:
