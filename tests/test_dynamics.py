@@ -5,7 +5,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
-from setagg_env.model.dynamics import PointMass, TwoLinkArm, dynamics_from_dict, min_mass_eigenvalue
+from setagg_env.model.dynamics import (
+    PointMass,
+    TwoLinkArm,
+    arm_mass_row_norms,
+    dynamics_from_dict,
+    min_mass_eigenvalue,
+)
 
 finite = hs.floats(-10, 10, allow_nan=False)
 MODELS = [
@@ -79,6 +85,23 @@ def test_paper_entries():
     C = arm.C(q, np.array([1.0, 2.0]))
     s = 0.256 * np.sin(0.7)
     assert np.allclose(C, [[-s * 2, -s * 3], [s * 1, 0]])
+
+
+def test_cqd_is_c_times_qd():
+    """The Coriolis vector (``Cqd``, the compiled core's) is the matrix ``C`` times ``q̇``."""
+    arm = TwoLinkArm(theta=[[1.301, 0.256, 0.096], [2.0, 0.3, 0.2]])
+    q, qd = _state(arm, 5)
+    assert np.allclose(arm.Cqd(q, qd), np.einsum("...ij,...j->...i", arm.C(q, qd), qd))
+
+
+@pytest.mark.parametrize("theta", [(1.301, 0.256, 0.096), (2.0, -0.3, 0.2)])
+def test_mass_row_norms_are_the_largest_over_q(theta):
+    """The bound on ‖M's rows‖ that the safety filter's braking uses is the maximum over q_y."""
+    arm = TwoLinkArm(theta)
+    qy = np.linspace(-np.pi, np.pi, 4001)
+    M = arm.M(np.stack([np.zeros_like(qy), qy], -1))
+    rows = np.linalg.norm(M, axis=-1).max(axis=0)
+    assert np.allclose(arm_mass_row_norms(*theta), rows, rtol=1e-6)
 
 
 def test_bad_parameters():

@@ -501,15 +501,14 @@ def constants(spec: BrakeSpec) -> dict[str, float]:
     the stage accelerations from ``α_b`` caused by the displacement alone."""
     t1, t2, t3 = spec.theta
     c = np.linspace(-1.0, 1.0, 20001)
-    tr = t1 + 2 * t2 * c + t3
-    det = t1 * t3 - t3 * t3 - t2 * t2 * c * c
+    m11, m12, m22 = dy.arm_mass_cs(t1, t2, t3, c)
+    tr, det = m11 + m22, m11 * m22 - m12 * m12
     disc = np.sqrt(tr * tr / 4 - det)
     lam_min, lam_max = float((tr / 2 - disc).min()), float((tr / 2 + disc).max())
     v = spec.v_max
     cor1 = abs(t2) * 0.5 * (1 + np.sqrt(5.0)) * v * v
     cor2 = abs(t2) * v * v
-    row1 = max(np.hypot(t1 + 2 * t2, t3 + t2), np.hypot(t1 - 2 * t2, t3 - t2))
-    row2 = max(np.hypot(t3 + t2, t3), np.hypot(t3 - t2, t3))
+    row1, row2 = (float(x) for x in dy.arm_mass_row_norms(t1, t2, t3))
     dm = abs(t2) * (1 + np.sqrt(2.0))
     out = {
         "det_M_min": t1 * t3 - t3 * t3 - t2 * t2,

@@ -114,8 +114,7 @@ def box_deceleration(model: Any, tau_max: float, v: float, n: int = 1) -> float:
     if isinstance(model, dy.TwoLinkArm):
         th = np.broadcast_to(model.theta, (max(n, 1), 3)) if model.theta.ndim == 1 else model.theta
         t1, t2, t3 = th[:, 0], th[:, 1], th[:, 2]
-        row1 = np.maximum(np.hypot(t1 + 2 * t2, t3 + t2), np.hypot(t1 - 2 * t2, t3 - t2))
-        row2 = np.maximum(np.hypot(t3 + t2, t3), np.hypot(t3 - t2, t3))
+        row1, row2 = dy.arm_mass_row_norms(t1, t2, t3)
         phi = 0.5 * (1 + np.sqrt(5.0))
         a1 = (tau_max - np.abs(t2) * phi * v * v) / row1
         a2 = (tau_max - np.abs(t2) * v * v) / row2

@@ -10,6 +10,14 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+try:  # the compiled core inlines the arm's entries into its kernels
+    from numba.extending import register_jitable
+except ImportError:  # pragma: no cover - installs without numba run the numpy path only
+
+    def register_jitable(**_: Any) -> Any:
+        return lambda fn: fn
+
+
 from .._validate import as_array, positive_int
 
 PAPER_THETA = (1.301, 0.256, 0.096)
@@ -73,33 +81,54 @@ class Lagrangian:
         """Raise if per-agent parameters do not match ``n`` agents."""
 
 
+@register_jitable(inline="always")
+def arm_mass_cs(t1, t2, t3, c):
+    """The two-link arm's ``M(q)`` entries ``(M11, M12, M22)`` from ``c = cos q_y`` (spec §1),
+    elementwise: the one place of the arm's inertia, on arrays (:class:`TwoLinkArm`) and inlined
+    into every compiled kernel (``inline="always"``, so a caller's fastmath flags apply)."""
+    return t1 + 2 * t2 * c, t3 + t2 * c, t3 + 0 * c
+
+
+@register_jitable(inline="always")
+def arm_cqd_cs(t2, s, vx, vy):
+    """The two-link arm's Coriolis/centripetal vector ``C(q, q̇) q̇`` from ``s = sin q_y`` and
+    ``q̇ = (vx, vy)`` (spec §1), elementwise: the one place of the arm's ``C q̇``."""
+    h = t2 * s
+    return -h * (2 * vx * vy + vy * vy), h * vx * vx
+
+
 def arm_qdd_cs(t1, t2, t3, c, s, vx, vy, tx, ty):
     """The two-link arm's ``q̈ = M⁻¹(τ − C q̇)`` in closed form, elementwise, from ``c = cos q_y``
     and ``s = sin q_y``: the one implementation, called on arrays by :meth:`TwoLinkArm.accel`
     (through :func:`arm_qdd`) and on scalars by the compiled core (:mod:`setagg_env.kernels.rk4`).
     Returns ``(q̈_x, q̈_y)``."""
-    m11 = t1 + 2 * t2 * c
-    m12 = t3 + t2 * c
-    m22 = t3
-    h = t2 * s
-    r0 = tx - (-h * (2 * vx * vy + vy * vy))
-    r1 = ty - h * vx * vx
+    m11, m12, m22 = arm_mass_cs(t1, t2, t3, c)
+    cx, cy = arm_cqd_cs(t2, s, vx, vy)
+    r0 = tx - cx
+    r1 = ty - cy
     det = m11 * m22 - m12 * m12
     return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
 
 
 def arm_control2_cs(t1, t2, t3, c, s, vx, vy, wx, wy):
     """control2's torque ``C q̇ − M w`` of the two-link arm, elementwise, from ``c = cos q_y``,
-    ``s = sin q_y``, ``q̇ = (vx, vy)`` and ``w = k q̇ + g(offset + disagreement)`` (the same
-    entries as :func:`arm_qdd_cs`; on scalars by the compiled gains map,
-    :func:`setagg_env.kernels.env_step.gains_control2_arm`, tested equal to
-    ``ModelBased.from_terms_gains`` with :meth:`TwoLinkArm.M` and :meth:`TwoLinkArm.Cqd`).
+    ``s = sin q_y``, ``q̇ = (vx, vy)`` and ``w = k q̇ + g(offset + disagreement)`` (on scalars by
+    the compiled gains map, :func:`setagg_env.kernels.env_step.gains_control2_arm`, tested equal
+    to ``ModelBased.from_terms_gains`` with :meth:`TwoLinkArm.M` and :meth:`TwoLinkArm.Cqd`).
     Returns ``(τ_x, τ_y)``."""
-    m11 = t1 + 2 * t2 * c
-    m12 = t3 + t2 * c
-    m22 = t3
-    h = t2 * s
-    return -h * (2 * vx * vy + vy * vy) - (m11 * wx + m12 * wy), h * vx * vx - (m12 * wx + m22 * wy)
+    m11, m12, m22 = arm_mass_cs(t1, t2, t3, c)
+    cx, cy = arm_cqd_cs(t2, s, vx, vy)
+    return cx - (m11 * wx + m12 * wy), cy - (m12 * wx + m22 * wy)
+
+
+def arm_mass_row_norms(t1, t2, t3):
+    """The largest Euclidean norms of ``M``'s two rows over every ``q_y`` (each squared norm is
+    convex in ``cos q_y``, so the largest is at ``cos q_y = ±1``), elementwise."""
+    a, b = arm_mass_cs(t1, t2, t3, 1.0), arm_mass_cs(t1, t2, t3, -1.0)
+    return (
+        np.maximum(np.hypot(a[0], a[1]), np.hypot(b[0], b[1])),
+        np.maximum(np.hypot(a[1], a[2]), np.hypot(b[1], b[2])),
+    )
 
 
 def arm_qdd(t1, t2, t3, qy, vx, vy, tx, ty):
@@ -139,12 +168,7 @@ class TwoLinkArm(Lagrangian):
             )
 
     def _entries(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        c = np.cos(q[..., 1])
-        return (
-            self._t1 + 2 * self._t2 * c,
-            self._t3 + self._t2 * c,
-            np.broadcast_to(self._t3, c.shape),
-        )
+        return arm_mass_cs(self._t1, self._t2, self._t3, np.cos(q[..., 1]))
 
     def M(self, q: np.ndarray) -> np.ndarray:
         m11, m12, m22 = self._entries(q)
@@ -162,11 +186,8 @@ class TwoLinkArm(Lagrangian):
         return out
 
     def Cqd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        h = self._t2 * np.sin(q[..., 1])
-        x, y = qd[..., 0], qd[..., 1]
         out = np.empty(np.broadcast_shapes(q.shape, qd.shape))
-        out[..., 0] = -h * (2 * x * y + y * y)
-        out[..., 1] = h * x * x
+        out[..., 0], out[..., 1] = arm_cqd_cs(self._t2, np.sin(q[..., 1]), qd[..., 0], qd[..., 1])
         return out
 
     def Mv(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -289,6 +310,10 @@ __all__ = [
     "LagrangianModel",
     "PointMass",
     "TwoLinkArm",
+    "arm_control2_cs",
+    "arm_cqd_cs",
+    "arm_mass_cs",
+    "arm_mass_row_norms",
     "arm_qdd",
     "arm_qdd_cs",
     "dynamics_from_dict",
