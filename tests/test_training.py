@@ -909,6 +909,18 @@ def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
     assert sw_tries == {**sw_new, "tries": 2}  # switching_overlap.yaml, twice in one run
     sw_tries3 = load_config(DEFAULT.with_name("switching_tries3.yaml"))
     assert sw_tries3 == {**sw_new, "tries": 3}  # the same, three times
+    # collision_complete.yaml: collision_schedule.yaml's recipe on the complete graph around a
+    # constant low-gain control3, its own select_grid; nothing else differs
+    cc = load_config(DEFAULT.with_name("collision_complete.yaml"))
+    cs = load_config(DEFAULT.with_name("collision_schedule.yaml"))
+    env_keys = ("scenario", "action")
+    assert {k: v for k, v in cc["env"].items() if k not in env_keys} == {
+        k: v for k, v in cs["env"].items() if k not in env_keys
+    }
+    assert {k: v for k, v in cc.items() if k not in ("env", "select_grid")} == {
+        k: v for k, v in cs.items() if k not in ("env", "select_grid")
+    }
+    assert cc["env"]["scenario"] == "collision-complete"
     overlapped = (
         "default.yaml",
         "fixed_overlap.yaml",
