@@ -31,6 +31,7 @@ below 2048 agents per batch it stays on one thread, where waking threads costs m
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -55,26 +56,47 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _compile_recorder() -> Any:
+    """A context that records numba's compile events (``numba:compile``; loads from the on-disk
+    cache are not compiles), or records nothing where numba is not installed."""
+    try:
+        from numba.core import event
+    except ImportError:
+        return contextlib.nullcontext(None)
+    return event.install_recorder("numba:compile")
+
+
 def _timed(step, agents_per_step: float, seconds: float, warmup: int = 3) -> dict[str, float]:
-    """Run ``step()`` (returns agent-steps done, or None for ``agents_per_step``) for ``seconds``."""
+    """Run ``step()`` (returns agent-steps done, or None for ``agents_per_step``) for ``seconds``,
+    after ``warmup`` calls. A window in which numba compiled (a path the warm-up did not reach,
+    on a cold cache) is discarded and timed again, up to twice; ``compile_windows`` counts the
+    windows that compiled (3: the reported one did too)."""
     for _ in range(warmup):
         step()
-    done = 0.0
-    calls = 0
-    t0, c0 = time.perf_counter(), time.process_time()
+    discarded = 0
     while True:
-        k = step()
-        done += agents_per_step if k is None else k
-        calls += 1
-        wall = time.perf_counter() - t0
-        if wall >= seconds and calls >= 3:
+        done = 0.0
+        calls = 0
+        with _compile_recorder() as rec:
+            t0, c0 = time.perf_counter(), time.process_time()
+            while True:
+                k = step()
+                done += agents_per_step if k is None else k
+                calls += 1
+                wall = time.perf_counter() - t0
+                if wall >= seconds and calls >= 3:
+                    break
+            cpu = time.process_time() - c0
+        compiled = rec is not None and bool(rec.buffer)
+        if not compiled or discarded == 2:
             break
-    cpu = time.process_time() - c0
+        discarded += 1
     return {
         "agent_steps_per_s": done / wall,
         "cpu_agent_steps_per_s": done / max(cpu, 1e-9),
         "calls": calls,
         "wall_s": wall,
+        "compile_windows": discarded + compiled,  # > discarded: the reported window compiled
     }
 
 
@@ -453,6 +475,10 @@ def table(recs: list[dict[str, Any]]) -> str:
                 note += f"filter costs {off['agent_steps_per_s'] / rate:.2f}x the unfiltered step"
         if "rss_before_state_mb" in r:
             note += f"; RSS before the state {r['rss_before_state_mb']:.0f} MB"
+        if r.get("compile_windows", 0) >= 3:
+            note += "; NUMBA COMPILED IN EVERY WINDOW (cold cache): rerun"
+        elif r.get("compile_windows", 0):
+            note += f"; {r['compile_windows']} window(s) with a compile discarded"
         rows.append(
             f"{r['name']:<15}{r['n_agents']:>5}{r['num_envs']:>6}{r['threads']:>4}"
             f"{_rate(rate):>15}{_rate(r['cpu_agent_steps_per_s']):>12}{r['peak_rss_mb']:>8.0f}"

@@ -380,7 +380,8 @@ def test_tanh_activation_matches_torch_tanh_in_value_and_gradient():
 def test_tries_train_independent_runs_and_keep_the_best_on_validation(tmp_path, monkeypatch):
     """``tries: 2``: two tries with their own episodes and torch seed, each with half the time
     limit, the validation front computed once for both; the run's best/, eval.csv and
-    checkpoints are the try that ranks first on validation (best_validation); --resume of such a
+    checkpoints are the try that ranks first on validation (best_validation), best/config.yaml
+    the recipe (tries: 2); --resume of such a
     run is refused before any work."""
     import baselines.evaluate as ev
     from training.train import best_validation
@@ -403,6 +404,9 @@ def test_tries_train_independent_runs_and_keep_the_best_on_validation(tmp_path, 
     src = subs[info["chosen"]]
     assert (out / "best" / "model.zip").read_bytes() == (src / "best" / "model.zip").read_bytes()
     assert (out / "eval.csv").read_text() == (src / "eval.csv").read_text()
+    shipped = load_config(out / "best" / "config.yaml")  # the recipe, not the try's share
+    assert (shipped["tries"], shipped["time_limit_s"]) == (2, 600.0)
+    assert f"try {info['chosen']} of 2" in (out / "best" / "config.yaml").read_text()
     assert [f.name for _, f in checkpoint_folders(out)] == [
         f.name for _, f in checkpoint_folders(src)
     ]

@@ -205,18 +205,23 @@ def _normalizer(model: Any) -> Any:
 def save_model(model: Any, folder: Path, cfg: dict[str, Any]) -> Path:
     """A model folder: ``folder/model.zip``, ``vecnormalize.pkl`` (the observation statistics at
     save time, where the run normalizes) and ``config.yaml`` (the run's config)."""
-    import yaml
-
     folder.mkdir(parents=True, exist_ok=True)
     model.save(folder / "model.zip")
     vn = _normalizer(model)
     if vn is not None:
         vn.save(str(folder / "vecnormalize.pkl"))
+    write_model_config(folder, cfg)
+    return folder / "model.zip"
+
+
+def write_model_config(folder: Path, cfg: dict[str, Any], note: str = "") -> None:
+    """``folder/config.yaml``: ``cfg`` (its ``seed`` in the header line, with ``note``)."""
+    import yaml
+
     cfg = dict(cfg)
     seed = cfg.pop("seed", None)
-    head = f"# written by training.train (seed {seed}, commit {_commit()}); reload with --config\n"
+    head = f"# written by training.train (seed {seed}, commit {_commit()}{note}); reload with --config\n"
     (folder / "config.yaml").write_text(head + yaml.safe_dump(json_clean(cfg), sort_keys=False))
-    return folder / "model.zip"
 
 
 def checkpoint_folder(out: Path, steps: int) -> Path:
@@ -666,6 +671,8 @@ def _train_tries(cfg: dict[str, Any], out: Path, seed: int, progress: bool) -> P
     for name in ("model.zip", "vecnormalize.pkl", "eval.csv"):
         if (src / name).is_file():
             shutil.copy2(src / name, out / name)
+    # best/ is the run's selected model: its config is the recipe (tries: n), not the try's
+    write_model_config(out / "best", {**cfg, "seed": seed}, f"; try {chosen} of {n}")
     info = {"wall_s": time.time() - t0, "timesteps": sum(t["timesteps"] for t in tries),
             "tries": n, "chosen": chosen}  # fmt: skip
     (out / "train_info.json").write_text(json.dumps(info, indent=2))

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..kernels import cache as _cache
 from ..kernels import rk4 as _fast
 from ..model import dynamics as dy
 from ..model.control import PAIR_SEARCH_MIN_N
@@ -432,7 +433,7 @@ if _fast.ENABLED:
     _opts = {"cache": True, "nogil": True, "error_model": "numpy"}
     # ``_fast._hold_agent_v`` compiled again, inlined (numba IR) into the lane loop so that LLVM
     # vectorises it: the same code and fastmath flags, so bitwise the same substep points
-    _hold = numba.njit(inline="always", **_fast._vopts)(
+    _hold = _cache.njit(inline="always", **_fast._vopts)(
         _fast._with_globals(_fast._hold_agent.py_func, "_vi", _arm=_fast._arm_v)
     )
 
@@ -445,7 +446,7 @@ if _fast.ENABLED:
     # state, the slack, then the substep points (x, y) of substep k at rows _P + 2k, _P + 2k + 1
     _TX, _TY, _X, _Y, _VX, _VY, _S, _P = 7, 8, 9, 10, 11, 12, 13, 14
 
-    @numba.njit(**_fast._vopts)
+    @_cache.njit(**_fast._vopts)
     def _simulate(W, m, h, K):
         """Hold ``W[_TX], W[_TY]`` for ``K`` RK4 substeps of ``h`` from ``W[_X0.._VY0]`` (θ
         ``W[_T1.._T3]``) for the work items ``0..m``: the substep points into the rows ``_P..``,
@@ -471,7 +472,7 @@ if _fast.ENABLED:
                 px[t] = x[t]
                 py[t] = y[t]
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _slack(W, idx, m, K, ptr, NX, NY, B, reach, vmax, A, dt):
         """``W[_S, t]``: the certificate's slack (rad) of the simulated work item ``t`` (lane
         ``idx[t]``, its half-spaces ``n·p ≥ b`` at ``ptr[l]..ptr[l+1]``): the smallest of every
@@ -511,7 +512,7 @@ if _fast.ENABLED:
                 st = -np.inf
             s[t] = st
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _certify(Ln, W, idx, m, h, K, ptr, NX, NY, B, reach, vmax, A, dt):
         """The slack ``W[_S, :m]`` of the torques ``W[_TX/_TY, :m]`` of the lanes ``idx[:m]``."""
         for r in range(_TX):  # the lanes' state and θ, gathered
@@ -522,7 +523,7 @@ if _fast.ENABLED:
         _simulate(W, m, h, K)
         _slack(W, idx, m, K, ptr, NX, NY, B, reach, vmax, A, dt)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _pair(Q, i, j, rho_i, rho_j, R2, rs):
         """Agent i's half-space ``n·p ≥ b`` against agent j (the pair split of docs/safety.md
         §2): ``(sensed, n_x, n_y, b)``, sensed iff ``‖q_i − q_j‖ < R``."""
@@ -537,7 +538,7 @@ if _fast.ENABLED:
         g = d - rs - rho_i - rho_j
         return True, ux, uy, ux * Q[j, 0] + uy * Q[j, 1] + d - rho_i - 0.5 * g
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _half_spaces(q, e0, G, Ln, R, R2, rs, cells, ptr):
         """Every lane's half-spaces (CSR: ``ptr``, and the returned normals and bounds) against
         the agents it senses (``‖q_i − q_j‖ < R``). Candidates: all pairs, or with ``cells`` (and
@@ -600,7 +601,7 @@ if _fast.ENABLED:
         ptr[G * n] = cnt
         return NX, NY, B
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _anchor_torques(qy, vx, vy, px, py, th, A_brake, dt, cap, tau_max):
         """The two anchors of one arm: the speed-capped proposal and the braking backup
         (:meth:`setagg_env.envs.safety.SafetyFilter.anchors`). The inverse
@@ -641,7 +642,7 @@ if _fast.ENABLED:
             bx, by = 0.0, 0.0
         return sx, sy, bx, by
 
-    @numba.njit(inline="always", **_opts)
+    @_cache.njit(inline="always", **_opts)
     def _load_lanes(q, qd, tau, theta, e0, Ge, Ln, A, dt, tau_max):
         """The rows ``_X0.._RHO`` of the lanes of envs ``e0..e0+Ge``: state, θ, clipped proposal, ρ."""
         n = q.shape[1]
@@ -661,7 +662,7 @@ if _fast.ENABLED:
                 sp = np.sqrt(qd[e, i, 0] ** 2 + qd[e, i, 1] ** 2)
                 Ln[_RHO, l] = sp * sp / (2.0 * A) + sp * dt
 
-    @numba.njit(inline="always", **_opts)
+    @_cache.njit(inline="always", **_opts)
     def _certify_proposals(Ln, W, idx, act, L, e0, n, theta, cert, A_brake, dt, cap, tau_max,
                            out, active, infeas, corr):  # fmt: skip
         """Step 1: every proposal; the certified ones are written unchanged, the others get their
@@ -695,7 +696,7 @@ if _fast.ENABLED:
             na += 1
         return na
 
-    @numba.njit(inline="always", **_opts)
+    @_cache.njit(inline="always", **_opts)
     def _first_anchor(Ln, W, idx, srch, na, cert):
         """Step 2: the first certified anchor of the lanes ``idx[:na]`` (the speed-capped
         proposal, then the backup) opens its bracket; those lanes into ``srch``, returns their
@@ -732,7 +733,7 @@ if _fast.ENABLED:
             m = left
         return ns
 
-    @numba.njit(inline="always", **_opts)
+    @_cache.njit(inline="always", **_opts)
     def _search_round(Ln, W, idx, srch, ns, cert):
         """Step 3, one round: false position (Illinois) on the slack of the segment proposal →
         anchor for the lanes ``srch[:ns]`` still searching; returns how many were (0: done)."""
@@ -776,7 +777,7 @@ if _fast.ENABLED:
                 Ln[_SIDE, l] = -1.0
         return m
 
-    @numba.njit(inline="always", **_opts)
+    @_cache.njit(inline="always", **_opts)
     def _write_filtered(Ln, act, na, e0, n, tau_max, out, infeas, corr):
         """Step 4: the lanes ``act[:na]`` the filter changed get the certified end of their
         segment, else the backup (flagged infeasible), clipped, and the correction."""
@@ -828,8 +829,8 @@ if _fast.ENABLED:
                     break
             _write_filtered(Ln, act, na, e0, n, tau_max, out, infeas, corr)
 
-    _filter_parallel = numba.njit(parallel=True, **_opts)(_filter_py)
-    _filter_serial = numba.njit(**_opts)(_fast._serial_copy(_filter_py))
+    _filter_parallel = _cache.njit(parallel=True, **_opts)(_filter_py)
+    _filter_serial = _cache.njit(**_opts)(_fast._serial_copy(_filter_py))
 
 
 def _as3(a: Any, name: str) -> np.ndarray:

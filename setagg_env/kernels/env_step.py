@@ -13,6 +13,7 @@ import numpy as np
 
 from ..model import dynamics as _dy
 from ..sets import edge_cross, segment_param  # the polygon primitives (one implementation)
+from . import cache as _cache
 from . import rk4 as _fast
 
 ENABLED = _fast.ENABLED
@@ -69,11 +70,11 @@ if ENABLED:
     import numba
 
     _opts = {"cache": True, "nogil": True, "error_model": "numpy"}
-    _seg = numba.njit(**_opts)(segment_param)
-    _cross = numba.njit(**_opts)(edge_cross)
-    _swept = numba.njit(**_opts)(swept_param)
+    _seg = _cache.njit(**_opts)(segment_param)
+    _cross = _cache.njit(**_opts)(edge_cross)
+    _swept = _cache.njit(**_opts)(swept_param)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def polygon_distance(x, P0, Ed, L2s, out):
         """Compiled :func:`polygon_distance_np` for ``x (N, 2)`` into ``out (N,)``; ``P0``,
         ``Ed`` as ``(2, K)`` (coordinate-major, so the edge loops vectorise). A NaN point gives
@@ -112,7 +113,7 @@ if ENABLED:
                 best = d2[k] if d2[k] < best else best
             out[p] = np.sqrt(best)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def observe(q, qd, off, A, params, K, S, SV, R2, out):
         """Observations ``out (E, n, size)`` (layout of :mod:`setagg_env.envs.batch`; any float
         dtype): neighbours first by index, then the other agents by index (masked); sensed
@@ -186,9 +187,9 @@ if ENABLED:
                 for d in range(p):
                     o[c0 + d] = params[i, d]
 
-    _terms = numba.njit(**_opts)(reward_terms)
+    _terms = _cache.njit(**_opts)(reward_terms)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def reward(q, qd, off, a, A, d0, r, eps, spread_too, dt, eps5, w, out, n_col, success):
         """Per agent into ``out (12, E, n)``: the seven reward terms, the reward (before
         ``global_mix``), ``d0``, distance to the own set, nearest other agent, speed; agents
@@ -235,7 +236,7 @@ if ENABLED:
                 n_col[e, i] = cnt
                 success[e, i] = ok
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def clip_action(a, tau_max, a_out, tau, clipped):
         """``a_out = clip(a, -1, 1)``, ``tau = tau_max·a_out``, ``clipped = any(|a| > 1)`` per
         agent (finite ``a``)."""
@@ -251,9 +252,9 @@ if ENABLED:
                     tau[e, i, d] = tau_max * y
                 clipped[e, i] = c
 
-    _control2_arm = numba.njit(**_opts)(_dy.arm_control2_cs)
+    _control2_arm = _cache.njit(**_opts)(_dy.arm_control2_cs)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def gains_control2_arm(a, q, qd, off, A, theta, k0, g0, k_range, gain_range, out):
         """The ``"gains"`` map around control2 on the two-link arm in one pass:
         ``k = k0·k_range^a₀``, ``g = g0·gain_range^a₁`` (``a`` clipped to [−1, 1]; ``g0`` with
@@ -285,7 +286,7 @@ if ENABLED:
                     th[0], th[1], th[2], np.cos(qy), np.sin(qy), vx, vy, wx, wy
                 )
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def out_of_bounds(q, qd, bound, bad):
         """``bad[e]``: some coordinate of env e is NaN, infinite or beyond ``bound``; returns
         whether any env is bad."""
@@ -300,7 +301,7 @@ if ENABLED:
             anybad = anybad or b
         return anybad
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def post_step(state, spec, out):
         """What :meth:`BatchCore.step` computes after the substeps, in one call (no Python glue
         between the kernels): the set offsets (``_fast.offset`` of ``q − shift``), the X₀
@@ -326,7 +327,7 @@ if ENABLED:
         observe(q, qd, off, A_obs, params, K, S, SV, R2, obs)
         reward(q, qd, off, u, A_rew, d0, r, eps, spread_too, dt, eps5, w, rows, n_col, success)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _swept_env(q0, q1, out):
         """:func:`swept_min` of one env: ``q0``/``q1 (n, m)``, ``out (n,)``."""
         n, m = q0.shape
@@ -359,7 +360,7 @@ if ENABLED:
                 if v < out[i]:
                     out[i] = v
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def swept_min(q0, q1, out):
         """``out (E, n) = fmin(out, smallest distance to another agent over the substep)`` with
         positions moving linearly from ``q0`` to ``q1`` (NaN where a pair is NaN: ignored)."""
@@ -391,5 +392,5 @@ if ENABLED:
     # held torque (`_fast._hold_agent` with the vectorised sincos: Core.rk4_hold's step to
     # ~1e-15) and, with ``ccd``, the swept pair distances of every substep (swept_min) folded
     # into ``min_d``
-    hold_steps_parallel = numba.njit(parallel=True, **_opts)(_hold_steps_py)
-    hold_steps_serial = numba.njit(**_opts)(_fast._serial_copy(_hold_steps_py))
+    hold_steps_parallel = _cache.njit(parallel=True, **_opts)(_hold_steps_py)
+    hold_steps_serial = _cache.njit(**_opts)(_fast._serial_copy(_hold_steps_py))

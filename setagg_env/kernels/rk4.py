@@ -26,6 +26,7 @@ import numpy as np
 from .. import sets as st
 from ..model import control as ctl
 from ..model import dynamics as dy
+from . import cache as _cache
 
 try:  # optional accelerator
     import numba
@@ -203,18 +204,18 @@ if ENABLED:
     def _serial_copy(fn):
         return _renamed(fn, "_serial")
 
-    _arm_cs = numba.njit(**_opts)(dy.arm_qdd_cs)
+    _arm_cs = _cache.njit(**_opts)(dy.arm_qdd_cs)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _arm(t1, t2, t3, qy, vx, vy, tx, ty):  # dynamics.arm_qdd (libm cos/sin)
         return _arm_cs(t1, t2, t3, np.cos(qy), np.sin(qy), vx, vy, tx, ty)
 
-    _ball = numba.njit(**_opts)(st.ball_offset_factor)
-    _box = numba.njit(**_opts)(st.box_project)
-    _law = numba.njit(**_opts)(ctl.set_consensus_torque)
-    _bf = numba.njit(**_opts)(ctl._barrier_factor)
+    _ball = _cache.njit(**_opts)(st.ball_offset_factor)
+    _box = _cache.njit(**_opts)(st.box_project)
+    _law = _cache.njit(**_opts)(ctl.set_consensus_torque)
+    _bf = _cache.njit(**_opts)(ctl._barrier_factor)
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _offset_kernel(x, kind, p1, p2, out):
         for e in range(x.shape[0]):
             for i in range(x.shape[1]):
@@ -230,7 +231,7 @@ if ENABLED:
                     out[e, i, 0] = x0 - _box(x0, p1[i, 0], p2[i, 0])
                     out[e, i, 1] = x1 - _box(x1, p1[i, 1], p2[i, 1])
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _avoid_all(X, i, R2, R, r):
         a0 = 0.0
         a1 = 0.0
@@ -244,7 +245,7 @@ if ENABLED:
                 a1 += f * r1
         return a0, a1
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _cells(X, R):
         """Cell list of side >= R (grown so there are at most ~4n cells): head, next, geometry."""
         n = X.shape[0]
@@ -276,7 +277,7 @@ if ENABLED:
             head[c] = i
         return head, nxt, cx, cy, nx, ny
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _stage(X, V, out, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r, avoid, cell):
         """``q̈`` of every agent of one env at the stage state ``(X, V)``."""
         n = X.shape[0]
@@ -374,19 +375,19 @@ if ENABLED:
 
     # one function, compiled twice: envs split across threads, or one thread (small batches,
     # where waking threads costs more than it saves)
-    _rk4_parallel = numba.njit(parallel=True, **_opts)(_rk4_batch_py)
-    _rk4_serial = numba.njit(**_opts)(_serial_copy(_rk4_batch_py))
+    _rk4_parallel = _cache.njit(parallel=True, **_opts)(_rk4_batch_py)
+    _rk4_serial = _cache.njit(**_opts)(_serial_copy(_rk4_batch_py))
 
     # ---- the block kernel: BLOCK envs at a time in structure-of-arrays scratch ``(·, n, B)``,
     # every inner loop over the B envs of a block and free of calls and branches, so LLVM
     # vectorises it (AVX2/AVX-512). Same law, projection and model functions, compiled with FMA
     # contraction and reciprocal division allowed (no nnan/ninf: NaN still propagates).
     _vopts = dict(_opts, fastmath={"contract", "arcp"})
-    _arm_cs_v = numba.njit(**_vopts)(_renamed(dy.arm_qdd_cs, "_v"))
-    _ball_v = numba.njit(**_vopts)(_renamed(st.ball_offset_factor, "_v"))
-    _box_v = numba.njit(**_vopts)(_renamed(st.box_project, "_v"))
-    _law_v = numba.njit(**_vopts)(_renamed(ctl.set_consensus_torque, "_v"))
-    _bf_v = numba.njit(**_vopts)(_renamed(ctl._barrier_factor, "_v"))
+    _arm_cs_v = _cache.njit(**_vopts)(_renamed(dy.arm_qdd_cs, "_v"))
+    _ball_v = _cache.njit(**_vopts)(_renamed(st.ball_offset_factor, "_v"))
+    _box_v = _cache.njit(**_vopts)(_renamed(st.box_project, "_v"))
+    _law_v = _cache.njit(**_vopts)(_renamed(ctl.set_consensus_torque, "_v"))
+    _bf_v = _cache.njit(**_vopts)(_renamed(ctl._barrier_factor, "_v"))
 
     # fdlibm's __kernel_sin / __kernel_cos coefficients and its two-part π/2 (pio2_1 + pio2_1t)
     _S = (
@@ -408,7 +409,7 @@ if ENABLED:
     _PIO2 = (1.57079632673412561417e00, 6.07710050650619224932e-11)  # pio2_1 (33 bits), pio2_1t
     _INV_PIO2 = 6.36619772367581382433e-01  # fmt: skip
 
-    @numba.njit(**_vopts)
+    @_cache.njit(**_vopts)
     def sincos(x):
         """``(sin x, cos x)`` without libm: Cody–Waite reduction by π/2 and fdlibm's kernel
         polynomials, branch-free so that loops calling it vectorise. Within 2 ulp of libm for
@@ -428,7 +429,7 @@ if ENABLED:
         c_out = -c_out if (quad == 1.0 or quad == 2.0) else c_out
         return s_out, c_out
 
-    @numba.njit(**_vopts)
+    @_cache.njit(**_vopts)
     def _bstage(X, Y, VX, VY, AX, AY, SN, CS, B, theta, kind, p1, p2, ptr, idx, w, deg, k, R, r,
                 avoid):  # fmt: skip
         """``q̈ (AX, AY)`` of every agent of a block of ``B`` envs at the stage state."""
@@ -544,8 +545,8 @@ if ENABLED:
                     qd_out[e0 + b, i, 0] = vx[i, b] + h6 * (WX[i, b] + ax[i, b])
                     qd_out[e0 + b, i, 1] = vy[i, b] + h6 * (WY[i, b] + ay[i, b])
 
-    _block_parallel = numba.njit(parallel=True, **_vopts)(_block_py)
-    _block_serial = numba.njit(**_vopts)(_serial_copy(_block_py))
+    _block_parallel = _cache.njit(parallel=True, **_vopts)(_block_py)
+    _block_serial = _cache.njit(**_vopts)(_serial_copy(_block_py))
 
     def _min_pair_py(q):
         E, n, m = q.shape
@@ -573,10 +574,10 @@ if ENABLED:
             out[e] = np.sqrt(best)
         return out
 
-    _min_pair_parallel = numba.njit(parallel=True, **_opts)(_min_pair_py)
-    _min_pair_serial = numba.njit(**_opts)(_serial_copy(_min_pair_py))
+    _min_pair_parallel = _cache.njit(parallel=True, **_opts)(_min_pair_py)
+    _min_pair_serial = _cache.njit(**_opts)(_serial_copy(_min_pair_py))
 
-    @numba.njit(**_opts)
+    @_cache.njit(**_opts)
     def _hold_agent(x, y, vx, vy, tx, ty, th, h):
         """One RK4 step of one arm under a held torque, in the order of the numpy path."""
         hh = 0.5 * h
@@ -598,7 +599,7 @@ if ENABLED:
             vy + h6 * (a1y + 2 * a2y + 2 * a3y + a4y),
         )
 
-    @numba.njit(**_vopts)
+    @_cache.njit(**_vopts)
     def _arm_v(t1, t2, t3, qy, vx, vy, tx, ty):  # dynamics.arm_qdd with the vectorised sincos
         s, c = sincos(qy)
         return _arm_cs_v(t1, t2, t3, c, s, vx, vy, tx, ty)
@@ -611,7 +612,7 @@ if ENABLED:
 
     # the same RK4 of a held torque with the vectorisable arm (sincos, FMA): for loops over many
     # arms (the env's substeps, _fast_env.hold_steps); within ~1e-15 of _hold_agent
-    _hold_agent_v = numba.njit(**_vopts)(_with_globals(_hold_agent.py_func, "_v", _arm=_arm_v))
+    _hold_agent_v = _cache.njit(**_vopts)(_with_globals(_hold_agent.py_func, "_v", _arm=_arm_v))
 
     def _hold_batch_py(q, qd, tau, h, theta, q_out, qd_out):
         E, n, _ = q.shape
@@ -632,5 +633,5 @@ if ENABLED:
                 qd_out[e, i, 0] = c
                 qd_out[e, i, 1] = d
 
-    _hold_parallel = numba.njit(parallel=True, **_opts)(_hold_batch_py)
-    _hold_serial = numba.njit(**_opts)(_serial_copy(_hold_batch_py))
+    _hold_parallel = _cache.njit(parallel=True, **_opts)(_hold_batch_py)
+    _hold_serial = _cache.njit(**_opts)(_serial_copy(_hold_batch_py))

@@ -1,4 +1,4 @@
-# written by training.train (seed 14, commit 126bf73); reload with --config
+# written by training.train (seed 14, commit 126bf73; try 1 of 2); reload with --config
 algo: ppo
 bc_episodes: 0
 bc_epochs: 20
@@ -13,8 +13,8 @@ eval_every: 2000000
 eval_episodes: 64
 eval_stochastic: true
 eval_max_cycles: null
-time_limit_s: 420.0
-tries: 1
+time_limit_s: 840.0
+tries: 2
 threads: 1
 select: margin
 env:
