@@ -36,18 +36,27 @@ def _core(action, scenario="fixed", **kw):
 
 
 @pytest.mark.parametrize(
-    "spec",
+    "spec, scenario",
     [
-        {"type": "gains", "law": "control2", "k": 2, "position_gain": 2},
-        {"type": "gains"},  # the scenario's law (control1, k = 1)
-        {"type": "residual", "law": {"type": "control2", "k": 3}, "scale": 0.5},
+        ({"type": "gains", "law": "control2", "k": 2, "position_gain": 2}, "fixed"),
+        ({"type": "gains"}, "fixed"),  # the scenario's law (control1, k = 1)
+        ({"type": "residual", "law": {"type": "control2", "k": 3}, "scale": 0.5}, "fixed"),
+        (
+            {
+                "type": "gains",
+                "law": {"type": "tracking", "R": 0.75, "v": 2.4},
+                "k": 2,
+                "position_gain": 2,
+            },
+            "collision-star",
+        ),  # fmt: skip
     ],
 )
-def test_map_is_decentralized_and_zero_action_is_the_base_law(spec):
+def test_map_is_decentralized_and_zero_action_is_the_base_law(spec, scenario):
     """At several states along a random rollout: the map's torque from the full state equals the
     base law from each agent's observation (``ExpertPolicy.tau_batch``), for a = 0 and for random
     a (then with the gains each agent's own action sets)."""
-    b = _core(spec)
+    b = _core(spec, scenario)
     amap = b.action_map
     rng = np.random.default_rng(0)
     law_kw = {"law": amap.law.to_dict(), "k": amap.k, "position_gain": amap.position_gain}

@@ -61,7 +61,12 @@ def test_barrier_continuous_at_R_and_infinite_at_r():
 
 @pytest.mark.parametrize(
     "law",
-    [ctl.SetAggregation(k=1.3), ctl.ModelBased(k=5.0), ctl.CollisionAvoiding(k=1.0, R=2.0, r=0.2)],
+    [
+        ctl.SetAggregation(k=1.3),
+        ctl.ModelBased(k=5.0),
+        ctl.CollisionAvoiding(k=1.0, R=2.0, r=0.2),
+        ctl.SpeedTracking(k=2.0, R=2.0, r=0.2, v=1.5),
+    ],
     ids=lambda x: x.name,
 )
 def test_local_form_equals_full_state(law):
@@ -140,3 +145,44 @@ def test_gain_warning_and_validation():
 
 def test_b_star():
     assert ctl.bound_b_star(1.0, 4.0, 9.0) == pytest.approx((np.sqrt(2) + 1.0) * 3.0)
+
+
+def test_speed_tracking_command_is_proportional_near_the_set_and_capped_beyond():
+    """tracking: u_i = −g e_i while g‖e_i‖ ≤ v, else speed v along −e_i; τ = −k(q̇ − u) − avoid;
+    e = 0 commands nothing (no warning); NaN in, NaN out."""
+    rng = np.random.default_rng(5)
+    k, g, v = 1.7, 2.0, 1.5
+    qd = rng.normal(size=(400, 2))
+    e = rng.normal(size=(400, 2)) * rng.uniform(0.01, 3.0, (400, 1))
+    tau = ctl.speed_tracking_torque(k, v, g, qd, e)
+    u = qd + tau / k  # the command
+    near = g * np.linalg.norm(e, axis=-1) <= v
+    assert near.any() and (~near).any()
+    assert np.allclose(u[near], -g * e[near])
+    assert np.allclose(np.linalg.norm(u[~near], axis=-1), v)
+    unit = e[~near] / np.linalg.norm(e[~near], axis=-1, keepdims=True)
+    assert np.allclose(u[~near], -v * unit)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.array_equal(
+            ctl.speed_tracking_torque(k, v, g, qd[:1], np.zeros((1, 2))), -k * qd[:1]
+        )
+    assert np.isnan(ctl.speed_tracking_torque(k, v, g, qd[:1], np.array([[np.nan, 0.0]]))).all()
+    # the law: the same command minus control3's avoidance, per-agent gains broadcast
+    law = ctl.SpeedTracking(k=k, v=v, R=2.0, r=0.2)
+    avoid = rng.normal(size=(400, 2))
+    g_i = rng.uniform(0.5, 4.0, (400, 1))
+    got = law.from_terms_gains(k, g_i, qd, e, None, avoid)
+    assert np.allclose(got, ctl.speed_tracking_torque(k, v, g_i, qd, e) - avoid)
+    with pytest.raises(ValueError, match="tracking needs the avoidance term"):
+        law.from_terms_gains(k, g, qd, e, None, None)
+
+
+def test_speed_tracking_parameters_are_checked_and_round_trip():
+    law = ctl.law_from_dict({"type": "tracking", "k": 2, "v": 2.4, "R": 0.75})
+    assert isinstance(law, ctl.SpeedTracking) and law.avoids_collisions and not law.theorem
+    assert ctl.law_from_dict(law.to_dict()) == law
+    with pytest.raises(ValueError, match="v must be > 0"):
+        ctl.SpeedTracking(v=0.0)
+    with pytest.raises(ValueError, match="R must be > r"):
+        ctl.SpeedTracking(R=0.1, r=0.2)

@@ -444,3 +444,26 @@ def test_shipped_learned_collision_policy_behind_the_filter(filtered: bool) -> N
         assert collided == 0 and closest >= b.r, (collided, closest)
     else:
         assert collided > 0 and closest < b.r, (collided, closest)
+
+
+def test_speed_tracking_behind_the_filter_is_safe_and_cheaper_than_control3() -> None:
+    """Our tracking law (control.SpeedTracking) behind the filter on the collision config's
+    randomized collision-star, 6 test seeds: every episode reaches ε without a collision (closest
+    swept pair ≥ r); against control3's fastest point of the README's dense front (k=2.5, gain
+    0.85, R=0.5) on the same starts it uses less energy on every seed and is no slower on
+    average (README "A speed-tracking law behind the filter": 2.08 s at 113 against 2.34 s at
+    464 on 50 seeds)."""
+    from baselines.evaluate import make_policy, run_episodes, split_seeds
+    from training.config import load_config
+
+    env = load_config(Path(__file__).resolve().parents[1] / "training/configs/collision.yaml")[
+        "env"
+    ]
+    seeds = split_seeds("test", 6)
+    specs = ("expert:law=tracking,k=2,position_gain=2,v=2.4,R=0.75",
+             "expert:law=control3,k=2.5,position_gain=0.85,R=0.5")  # fmt: skip
+    trk, c3 = (run_episodes(make_policy(s, env), seeds, env) for s in specs)
+    assert trk.success.all() and (trk.collisions == 0).all() and trk.min_pair.min() >= 0.2
+    assert c3.success.all()
+    assert (trk.energy < c3.energy).all(), (trk.energy, c3.energy)
+    assert trk.time_to_eps.mean() <= c3.time_to_eps.mean(), (trk.time_to_eps, c3.time_to_eps)

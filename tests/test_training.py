@@ -925,6 +925,15 @@ def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
         k: v for k, v in cs.items() if k not in ("env", "select_grid")
     }
     assert cc["env"]["scenario"] == "collision-complete"
+    # collision_tracking.yaml: the same recipe on collision-star around the tracking law
+    ct = load_config(DEFAULT.with_name("collision_tracking.yaml"))
+    assert {k: v for k, v in ct["env"].items() if k != "action"} == {
+        k: v for k, v in cs["env"].items() if k != "action"
+    }
+    assert {k: v for k, v in ct.items() if k not in ("env", "select_grid")} == {
+        k: v for k, v in cs.items() if k not in ("env", "select_grid")
+    }
+    assert ct["env"]["action"]["law"]["type"] == "tracking"
     overlapped = (
         "default.yaml",
         "fixed_overlap.yaml",

@@ -292,6 +292,49 @@ class CollisionAvoiding(Law):
         return set_consensus_torque(k, qd, offset, disagree) - avoid
 
 
+def speed_tracking_torque(k, v, position_gain, qd, offset):
+    """``tracking``'s ``−k (q̇_i − u_i)``, ``u_i = −g e_i · min(1, v / (g‖e_i‖))`` with
+    ``e_i = q_i − P_Xi(q_i)``: a velocity command toward the own set, proportional (gain ``g``)
+    near it and of speed ``v`` beyond ``v/g``. Arrays ``(..., m)``; ``k``, ``g`` broadcast."""
+    gn = position_gain * np.linalg.norm(offset, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore"):
+        cap = np.minimum(1.0, v / gn)  # gn = 0: no command (0 · 1)
+    return -k * (qd + position_gain * cap * offset)
+
+
+@dataclass(frozen=True)
+class SpeedTracking(CollisionAvoiding):
+    """``tracking`` (ours, not the paper's; no theorem): control3 with its set and consensus
+    terms replaced by a capped velocity command, ``τ_i = −k (q̇_i − u_i) − Σ_{j≠i} ∂V_ij/∂q_i``,
+    ``u_i = −g e_i`` capped at speed ``v`` (:func:`speed_tracking_torque`). No consensus term:
+    it is meant behind the safety filter (``safety_filter``), on scenarios whose target asks
+    every agent to be near X₀ but not at one point (collision-star, collision-complete); with
+    ``v`` at or above the filter's ``v_max`` the agents cross at the speed the filter allows,
+    which control3's proportional pull reaches only far from the set (README "A speed-tracking
+    law behind the filter")."""
+
+    k: float = 2.0
+    R: float = 0.75
+    v: float = 2.0
+    name: ClassVar[str] = "tracking"
+    theorem: ClassVar[str] = ""
+    equation: ClassVar[str] = (
+        "tau_i = -k (qd_i - u_i) - sum_{j!=i} dV_ij/dq_i, u_i = -g e_i min(1, v / (g |e_i|)), "
+        "e_i = q_i - P_Xi(q_i)"
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive("v", self.v)
+
+    def from_terms_gains(
+        self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
+    ) -> np.ndarray:
+        if avoid is None:
+            raise ValueError("tracking needs the avoidance term: pass avoid=")
+        return speed_tracking_torque(k, self.v, position_gain, qd, offset) - avoid
+
+
 @dataclass(frozen=True)
 class GainSchedule:
     """A two-regime gain schedule for any law (not in the paper; ours): agent i uses the far
@@ -327,6 +370,7 @@ LAWS: dict[str, type[Law]] = {
     "control1": SetAggregation,
     "control2": ModelBased,
     "control3": CollisionAvoiding,
+    "tracking": SpeedTracking,
 }
 
 
