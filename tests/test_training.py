@@ -934,6 +934,17 @@ def test_fixed_sequential_is_the_previous_default_and_configs_pin_the_update():
         k: v for k, v in cs.items() if k not in ("env", "select_grid")
     }
     assert ct["env"]["action"]["law"]["type"] == "tracking"
+    # collision_complete_tracking.yaml: collision_tracking.yaml on the complete graph, its own
+    # base-law gains and select_grid
+    cct = load_config(DEFAULT.with_name("collision_complete_tracking.yaml"))
+    assert {k: v for k, v in cct["env"].items() if k not in env_keys} == {
+        k: v for k, v in ct["env"].items() if k not in env_keys
+    }
+    assert {k: v for k, v in cct.items() if k not in ("env", "select_grid")} == {
+        k: v for k, v in ct.items() if k not in ("env", "select_grid")
+    }
+    assert cct["env"]["scenario"] == "collision-complete"
+    assert cct["env"]["action"]["law"]["type"] == "tracking"
     overlapped = (
         "default.yaml",
         "fixed_overlap.yaml",
