@@ -286,10 +286,14 @@ class CollisionAvoiding(Law):
         self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
     ) -> np.ndarray:
         if avoid is None:
-            raise ValueError("control3 needs the avoidance term: pass avoid=")
+            raise ValueError(f"{self.name} needs the avoidance term: pass avoid=")
+        return self.position_torque(k, position_gain, qd, offset, disagree) - avoid
+
+    def position_torque(self, k, position_gain, qd, offset, disagree) -> np.ndarray:
+        """The torque less the avoidance term: control1's damping, set and consensus terms."""
         if not _is_one(position_gain):
             offset, disagree = position_gain * offset, position_gain * disagree
-        return set_consensus_torque(k, qd, offset, disagree) - avoid
+        return set_consensus_torque(k, qd, offset, disagree)
 
 
 def speed_tracking_torque(k, v, position_gain, qd, offset):
@@ -327,12 +331,9 @@ class SpeedTracking(CollisionAvoiding):
         super().__post_init__()
         positive("v", self.v)
 
-    def from_terms_gains(
-        self, k, position_gain, qd, offset, disagree, avoid=None, M=None, Cqd=None
-    ) -> np.ndarray:
-        if avoid is None:
-            raise ValueError("tracking needs the avoidance term: pass avoid=")
-        return speed_tracking_torque(k, self.v, position_gain, qd, offset) - avoid
+    def position_torque(self, k, position_gain, qd, offset, disagree) -> np.ndarray:
+        """The torque less the avoidance term: the capped velocity command tracked with ``k``."""
+        return speed_tracking_torque(k, self.v, position_gain, qd, offset)
 
 
 @dataclass(frozen=True)
