@@ -36,6 +36,8 @@ def test_a_scan_of_the_fronts_own_points_reads_margin_one_on_its_front(tmp_path,
     assert margins == sorted(margins, reverse=True)
     assert (tmp_path / "scan.png").is_file() and "| point |" in (tmp_path / "table.md").read_text()
     assert "| point |" in capsys.readouterr().out
+    (tmp_path / "scan.png").unlink()  # --replot redraws it from table.json alone
+    assert main(["--replot", str(tmp_path)]) == 0 and (tmp_path / "scan.png").is_file()
 
 
 def test_a_bad_parameter_is_refused_before_any_episode(monkeypatch, capsys):

@@ -152,9 +152,9 @@ def scan_figure(result: dict[str, Any], title: str, path: Path) -> None:
         ax.set_xscale("log")
         ax.set_yscale("log")
         label = FuncFormatter(lambda v, _: f"{v:g}")
-        for axis in (ax.xaxis, ax.yaxis):
+        for axis, subs in ((ax.xaxis, (2, 5)), (ax.yaxis, (2, 3, 5, 7))):  # x: no crowding
             axis.set_major_formatter(label)
-            axis.set_minor_locator(LogLocator(subs=(2, 3, 5)))
+            axis.set_minor_locator(LogLocator(subs=subs))
             axis.set_minor_formatter(label)
     else:
         ax.text(0.5, 0.5, "nothing reached ε", ha="center", transform=ax.transAxes)
@@ -166,6 +166,21 @@ def scan_figure(result: dict[str, Any], title: str, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def _title(law: str, header: str) -> str:
+    """``tracking scan against the front: collision-complete, 32 validation episodes``."""
+    return f"{law} scan against the front: " + header.split(" (seeds")[0].replace("`", "")
+
+
+def replot(folder: Path) -> None:
+    """Redraw ``folder/scan.png`` from ``folder/table.json`` (its nulls read as NaN)."""
+    res = json.loads((folder / "table.json").read_text())
+    nan = float("nan")
+    for key in ("points", "front"):
+        res[key] = [{k: (nan if v is None else v) for k, v in r.items()} for r in res[key]]
+    law = res["points"][0]["law"] if res["points"] else "law"
+    scan_figure(res, res.get("title") or _title(law, res["header"]), folder / "scan.png")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -182,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=32, help="episodes (default: 32)")
     ap.add_argument("--seed", type=int, default=0, help="offset into the split (default: 0)")
     ap.add_argument(
-        "--law", required=True, help="the law scanned (control1, control2, control3, tracking)"
+        "--law", help="the law scanned (control1, control2, control3, tracking; required)"
     )
     for pre, what in (("", "the scanned law's"), ("front-", "the front's")):
         ap.add_argument(f"--{pre}k-grid", type=_grid, default=tuple(K_GRID),
@@ -195,7 +210,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="a front law, repeatable (default: the scenario's applicable laws)")  # fmt: skip
     ap.add_argument("--out", default="runs/scan", help="output folder (default: runs/scan)")
     ap.add_argument("--no-progress", action="store_true", help="no line per point")
+    ap.add_argument("--replot", metavar="DIR", help="only redraw DIR/scan.png from DIR/table.json")
     args = ap.parse_args(argv)
+    if args.replot:
+        replot(Path(args.replot))
+        return 0
+    if not args.law:
+        ap.error("--law is required (or --replot DIR)")
     from baselines.evaluate import one_thread
 
     one_thread()
@@ -225,9 +246,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     md = table_md(res, header)
     (out / "table.md").write_text(md)
-    meta = {"header": header, "argv": list(sys.argv[1:] if argv is None else argv)}
+    title = _title(args.law, header)
+    meta = {"header": header, "title": title, "argv": list(sys.argv[1:] if argv is None else argv)}
     (out / "table.json").write_text(json.dumps(json_clean({**meta, **res}), indent=1))
-    title = f"{args.law} scan against the front: {env.get('scenario', 'fixed')}, {args.episodes} {args.split} episodes"
     scan_figure(res, title, out / "scan.png")
     print(md)
     return 0
