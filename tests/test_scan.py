@@ -51,5 +51,7 @@ def test_a_bad_parameter_is_refused_before_any_episode(monkeypatch, capsys):
     assert rc == 2 and "unknown parameter(s) ['Q']" in capsys.readouterr().out
     rc = main([*COLL, "--law", "tracking", "--law-grid", "R=0.1"])  # below r = 0.2
     assert rc == 2 and "R must be > r" in capsys.readouterr().out
+    rc = main([*COLL, "--law", "tracking", "--law-grid", "v=2", "--law-grid", "v=3"])
+    assert rc == 2 and "['v'] given more than once" in capsys.readouterr().out
     rc = main([*COLL, "--law", "nope"])
     assert rc == 2 and "law type must be one of" in capsys.readouterr().out

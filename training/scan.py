@@ -32,6 +32,7 @@ from baselines.evaluate import (
     check_front,
     front_laws,
     make_core,
+    pareto,
     split_seeds,
 )
 from setagg_env.formatting import fmt, json_clean
@@ -86,20 +87,18 @@ def scan(
     return {"points": points, "front": rows}
 
 
-def _point_row(r: dict[str, Any], extra: list[str]) -> str:
+def _point_row(r: dict[str, Any]) -> str:
+    m = r["margin"]  # inf: no front point has its success
     cells = [r["spec"], f"{r['success_rate']:.2f}", fmt(r["time_to_eps_mean"]),
-             fmt(r["energy_mean"])]  # fmt: skip
-    cells += [f"{r['margin']:.3f}" if np.isfinite(r["margin"]) else "–", r["limiting"] or "–"]
-    return "| " + " | ".join(cells + extra) + " |"
+             fmt(r["energy_mean"]), f"{m:.3f}" if np.isfinite(m) else "∞", r["limiting"] or "–"]  # fmt: skip
+    return "| " + " | ".join(cells) + " |"
 
 
 def table_md(result: dict[str, Any], header: str) -> str:
     """The points by margin, then the front's rows on the time-energy front."""
-    from baselines.evaluate import pareto
-
     lines = [header, "", "| point | success | time to ε [s] | energy | margin | limiting front point |",
              "|---|---|---|---|---|---|"]  # fmt: skip
-    lines += [_point_row(p, []) for p in result["points"]]
+    lines += [_point_row(p) for p in result["points"]]
     lines += ["", f"Front ({len(result['front'])} points; on the time-energy front):", "",
               "| front point | success | time to ε [s] | energy |", "|---|---|---|---|"]  # fmt: skip
     for r in pareto(result["front"]):
@@ -117,8 +116,6 @@ def scan_figure(result: dict[str, Any], title: str, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter, LogLocator
-
-    from baselines.evaluate import pareto
 
     pts = [p for p in result["points"] if np.isfinite(p["time_to_eps_mean"])]
     smax = max((p["success_rate"] for p in pts), default=0.0)
@@ -183,6 +180,15 @@ def replot(folder: Path) -> None:
     scan_figure(res, res.get("title") or _title(law, res["header"]), folder / "scan.png")
 
 
+def _named_grid(pairs: list[tuple[str, tuple[float, ...]]], flag: str) -> dict[str, Any]:
+    """``--law-grid`` pairs as a dict; a name given twice is refused (not silently replaced)."""
+    names = [n for n, _ in pairs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{flag}: {twice} given more than once; list every value in one flag")
+    return dict(pairs)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m training.scan", description=__doc__.split("\n\n")[0]
@@ -230,9 +236,11 @@ def main(argv: list[str] | None = None) -> int:
         make_core({**env, "action": "torque"}, 1)  # the options, checked before any episode
         seeds = split_seeds(args.split, args.episodes, args.seed)
         front = {"laws": args.front_law, "k_grid": args.front_k_grid,
-                 "gain_grid": args.front_gain_grid, "law_grid": dict(args.front_law_grid)}  # fmt: skip
-        res = scan(env, seeds, args.law, args.k_grid, args.gain_grid, dict(args.law_grid),
-                   front, progress=not args.no_progress)  # fmt: skip
+                 "gain_grid": args.front_gain_grid,
+                 "law_grid": _named_grid(args.front_law_grid, "--front-law-grid")}  # fmt: skip
+        law_grid = _named_grid(args.law_grid, "--law-grid")
+        res = scan(env, seeds, args.law, args.k_grid, args.gain_grid, law_grid, front,
+                   progress=not args.no_progress)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}")
         return 2
