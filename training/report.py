@@ -184,6 +184,17 @@ def _law_param_names(rows: list[dict[str, Any]]) -> list[str]:
     return sorted({key for r in rows for key in r.get("law_params", {})})
 
 
+def front_staircase(grid: list[dict[str, Any]], min_success: float) -> list[dict[str, Any]]:
+    """The front's rows (success ≥ ``min_success``) by energy whose time falls: the staircase a
+    front figure draws."""
+    front, best = [], np.inf
+    for r in pareto(grid, min_success=min_success):  # sorted by energy
+        if r["time_to_eps_mean"] < best:
+            front.append(r)
+            best = r["time_to_eps_mean"]
+    return front
+
+
 def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     """Every grid point that reached ε (marker by law, colour by success) and the time-energy
     front of the points with success ≥ ``min_success`` (a staircase: time falls as energy
@@ -217,11 +228,7 @@ def _draw_grid(ax: Any, grid: list[dict[str, Any]], min_success: float) -> Any:
     # the time-energy staircase of the points with success ≥ min_success: a point that stays
     # on the three-way front (success, time, energy) by its higher success alone would make
     # the line climb in time, so it is left to its marker
-    front, best = [], np.inf
-    for r in pareto(grid, min_success=min_success):  # sorted by energy
-        if r["time_to_eps_mean"] < best:
-            front.append(r)
-            best = r["time_to_eps_mean"]
+    front = front_staircase(grid, min_success)
     if front:
         ax.step(
             [r["energy_mean"] for r in front],

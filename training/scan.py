@@ -38,7 +38,7 @@ from baselines.evaluate import (
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
 from training.config import code_commit, load_config
-from training.report import _grid, _grid_str, _law_grid
+from training.report import _grid, _grid_str, _law_grid, front_staircase
 
 #: the front grid's marker per law (as in the report's front figure)
 FRONT_MARKERS = {"control1": "o", "control2": "s", "control3": "^", "tracking": "v"}
@@ -126,11 +126,7 @@ def scan_figure(result: dict[str, Any], title: str, path: Path) -> None:
         ax.scatter([r["energy_mean"] for r in rs], [r["time_to_eps_mean"] for r in rs],
                    marker=FRONT_MARKERS.get(law, "s"), s=30, color="0.75", edgecolors="0.35",
                    linewidths=0.5, zorder=2, label=f"front grid: {law} ({len(rs)} points reached ε)")  # fmt: skip
-    stair, best_t = [], np.inf
-    for r in pareto(grid, min_success=smax):  # by energy; time falls along the staircase
-        if r["time_to_eps_mean"] < best_t:
-            stair.append(r)
-            best_t = r["time_to_eps_mean"]
+    stair = front_staircase(grid, smax)
     if stair:
         ax.step([r["energy_mean"] for r in stair], [r["time_to_eps_mean"] for r in stair],
                 where="post", color="0.3", lw=1.2, zorder=1,
