@@ -26,9 +26,9 @@ import numpy as np
 from setagg_env import metrics as mt
 from setagg_env.envs.batch import BatchCore, EnvConfig
 from setagg_env.formatting import fmt, json_clean
-from setagg_env.options import merge_env, parse_options
 
 from .policies import (
+    ExpertGrid,
     ExpertPolicy,
     Policy,
     RandomPolicy,
@@ -108,12 +108,25 @@ def policy_env_options(policy: Policy, env_options: dict[str, Any]) -> dict[str,
 def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) -> EpisodeBatch:
     """Roll ``policy`` out on one env per seed, all at once; each episode runs to its horizon.
     Energy is ``Σ_t Σ_i ‖τ_i‖² dt`` of the applied (clipped) torque."""
-    b = make_core(policy_env_options(policy, env_options), num_envs=len(seeds))
-    b.reset(seeds=list(seeds))
+    return run_blocks(policy, seeds, env_options, 1)[0]
+
+
+def run_blocks(
+    policy: Policy, seeds: list[int], env_options: dict[str, Any], blocks: int
+) -> list[EpisodeBatch]:
+    """:func:`run_episodes` over ``blocks`` copies of ``seeds`` in one env batch (block ``b``
+    is envs ``b·len(seeds)…``; ``policy`` acts on all of them, e.g. an :class:`ExpertGrid`):
+    one :class:`EpisodeBatch` per block, each exactly what its block run alone gives (episodes
+    never interact; a block's step count and trajectory end where its own episodes end)."""
+    S = len(seeds)
+    b = make_core(policy_env_options(policy, env_options), num_envs=S * blocks)
+    b.reset(seeds=list(seeds) * blocks)
     policy.reset(seeds[0])
     E = b.num_envs
+    first = np.arange(blocks) * S  # each block's episode 0
     obs = b.observe()
     alive = np.ones(E, dtype=bool)
+    alive_steps = np.zeros(E, dtype=np.int64)
     ok_since = np.full(E, np.nan)
     ret = np.zeros(E)
     energy = np.zeros(E)
@@ -125,15 +138,14 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     active = np.zeros(E)
     infeasible = np.zeros(E, dtype=np.int64)
     filtered = b.pipeline.safety_filter is not None
-    traj, ts = [b.q[0].copy()], [0.0]
+    traj, ts = [b.q[first].copy()], [b.t[first].copy()]
     last_dist = np.zeros(E)
     success_now = np.zeros(E, dtype=bool)
-    steps = 0
     while alive.any():
         act = policy.act_batch(obs)
         act = np.where(alive[:, None, None], act, 0.0)
         obs, rew, term, trunc, info = b.step(act)
-        steps += 1
+        alive_steps += alive
         energy += np.where(alive, (info["tau"] ** 2).sum((-1, -2)), 0.0) * b.dt
         ret += np.where(alive, rew.mean(-1), 0.0)
         col = info["collided"].any(-1) & alive
@@ -154,26 +166,34 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
         last_dist = np.where(alive, d0, last_dist)
         success_now = np.where(alive, ok, success_now)
         diverged |= info["diverged"] & alive
-        traj.append(b.q[0].copy())
-        ts.append(float(b.t[0]))
+        traj.append(b.q[first].copy())
+        ts.append(b.t[first].copy())
         alive &= ~(term | trunc)
     success = success_now & ~ever_collided & ~diverged
-    return EpisodeBatch(
-        success=success,
-        final_dist=last_dist,
-        time_to_eps=np.where(success, ok_since, np.nan),
-        collisions=collisions,
-        min_pair=min_pair,
-        energy=energy,
-        ret=ret,
-        diverged=diverged,
-        clipped_frac=clipped / max(steps, 1),
-        filter_active_frac=active / max(steps, 1) if filtered else np.full(E, np.nan),
-        filter_infeasible=infeasible,
-        traj=np.asarray(traj),
-        t=np.asarray(ts),
-        shift0=b.shift[0, 0].copy(),
-    )
+    traj_a, ts_a = np.asarray(traj), np.asarray(ts, dtype=float)
+    out = []
+    for i, lo in enumerate(first):
+        sl = slice(lo, lo + S)
+        steps = int(alive_steps[sl].max())  # the loop's length had this block run alone
+        out.append(
+            EpisodeBatch(
+                success=success[sl],
+                final_dist=last_dist[sl],
+                time_to_eps=np.where(success[sl], ok_since[sl], np.nan),
+                collisions=collisions[sl],
+                min_pair=min_pair[sl],
+                energy=energy[sl],
+                ret=ret[sl],
+                diverged=diverged[sl],
+                clipped_frac=clipped[sl] / max(steps, 1),
+                filter_active_frac=(active[sl] / max(steps, 1) if filtered else np.full(S, np.nan)),
+                filter_infeasible=infeasible[sl],
+                traj=traj_a[: steps + 1, i],
+                t=ts_a[: steps + 1, i],
+                shift0=b.shift[lo, 0].copy(),
+            )
+        )
+    return out
 
 
 # ---------------------------------------------------------------------------------- policies
@@ -217,6 +237,10 @@ def check_front(
     return extras
 
 
+#: envs per batch of :func:`analytic_front` (grid points × seeds side by side)
+FRONT_BATCH_ENVS = 2048
+
+
 def analytic_front(
     env_options: dict[str, Any],
     seeds: list[int],
@@ -233,17 +257,25 @@ def analytic_front(
     env = make_core({**env_options, "action": "torque"}, 1)
     extras = check_front(env_options, laws, law_grid, env)
     rows = []
+    per_batch = max(1, FRONT_BATCH_ENVS // len(seeds))
     for law in laws or front_laws(env_options):
         for extra in extras:
+            pols = []
             for k in k_grid:
                 for g in gain_grid:
-                    params = {"law": law, "k": k, "position_gain": g, **extra}
-                    pol = expert_from_params(env, params)
+                    pol = expert_from_params(env, {"law": law, "k": k, "position_gain": g, **extra})
                     pol.env_action = "torque"
-                    s = run_episodes(pol, seeds, env_options).summary()
+                    pols.append((pol, k, g))
+            for lo in range(0, len(pols), per_batch):  # grid points side by side in one batch
+                chunk = pols[lo : lo + per_batch]
+                grid = ExpertGrid([p for p, _, _ in chunk], len(seeds))
+                grid.env_action = "torque"
+                ebs = run_blocks(grid, seeds, env_options, len(chunk))
+                for (pol, k, g), eb in zip(chunk, ebs, strict=True):
+                    s = eb.summary()
                     rows.append(
-                        {"law": law, "k": k, "position_gain": g, "spec": pol.label(),
-                         "law_params": extra, **s}
+                        {"law": law, "k": k, "position_gain": g,
+                         "spec": pol.label(), "law_params": extra, **s}
                     )  # fmt: skip
                     if progress:
                         print(
@@ -730,15 +762,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     one_thread()
     try:
-        env_options: dict[str, Any] = {}
-        if args.config:
-            from training.config import load_config
+        from training.config import cli_env
 
-            env_options.update(load_config(args.config)["env"])
-        env_options["scenario"] = args.scenario or env_options.get("scenario", "fixed")
-        if args.randomize:
-            env_options.setdefault("randomize", True)
-        env_options = merge_env(env_options, parse_options(args.option))
+        env_options = cli_env(
+            args.config, args.option, scenario=args.scenario, randomize=args.randomize
+        )
+        env_options.setdefault("scenario", "fixed")
         make_core(env_options, 1)  # validate the options (action= included) up front
         evaluate(
             args.policy or ["expert", "zero", "random"],

@@ -158,10 +158,12 @@ class ExpertPolicy(Policy):
         law: ctl.Law | None = None,
         position_gain: float | None = None,
         schedule: ctl.GainSchedule | None = None,
+        gains: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         """Torque ``(..., m)`` of the law (default this expert's, with its gain and schedule)
         from observations ``(..., d)``: :meth:`Law.local` at the law's ``k`` and the position
-        gain, or at the schedule's per-agent gains (the same arithmetic as the env's gains map)."""
+        gain, at the schedule's per-agent gains (the same arithmetic as the env's gains map), or
+        at ``gains = (k_i, g_i)``, each ``(..., 1)`` (:class:`ExpertGrid`)."""
         if law is None:
             law, schedule = self.law, self.schedule
         g = self.position_gain if position_gain is None else position_gain
@@ -173,6 +175,8 @@ class ExpertPolicy(Policy):
         k, g_i = law.k, g
         if schedule is not None:  # per-agent gains (GainSchedule)
             k, g_i = schedule.gains(self.layout.schedule_error(f), law.k, g)
+        if gains is not None:
+            k, g_i = gains
         return law.local(
             f["qd"],
             f["offset"],
@@ -198,6 +202,44 @@ class ExpertPolicy(Policy):
         base_law = amap.law if amap.law.k == amap.k else replace(amap.law, k=amap.k)
         base = self.tau_batch(obs, base_law, amap.position_gain, amap.schedule)
         return ((tau - base) / (amap.scale * self.tau_max)).astype(np.float32)
+
+
+class ExpertGrid(Policy):
+    """Experts that differ only in ``k`` and ``position_gain``, one per block of ``block``
+    consecutive envs: one law evaluation per step over every block (:meth:`Law.local` with
+    per-env gains), so a front's grid points run in one env batch (``analytic_front``)."""
+
+    name = "expert-grid"
+
+    def __init__(self, experts: list[ExpertPolicy], block: int) -> None:
+        if not experts or block < 1:
+            raise ValueError("ExpertGrid needs at least one expert and block >= 1")
+        first = experts[0]
+        same = {**first.law.to_dict(), "k": 0}
+        for e in experts:
+            if {**e.law.to_dict(), "k": 0} != same or e.schedule is not None or e._zero:
+                raise ValueError(
+                    f"ExpertGrid: {e.label()} differs from {first.label()} in more than k and "
+                    "position_gain (or has a gain schedule); run it on its own"
+                )
+            if not e.action_map.is_torque:
+                raise ValueError("ExpertGrid runs in the torque action space only")
+        self.experts, self.block, self.base = list(experts), int(block), first
+        self._k = np.repeat([e.law.k for e in experts], block)[:, None, None]
+        self._g = np.repeat([e.position_gain for e in experts], block)[:, None, None]
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if obs.shape[0] != self._k.shape[0]:
+            raise ValueError(
+                f"ExpertGrid: obs has {obs.shape[0]} envs, expected "
+                f"{len(self.experts)} experts × {self.block}"
+            )
+        n = obs.shape[1]
+        k = np.broadcast_to(self._k, (self._k.shape[0], n, 1))
+        g = np.broadcast_to(self._g, (self._g.shape[0], n, 1))
+        tau = self.base.tau_batch(obs, gains=(k, g))
+        return (tau / self.base.tau_max).astype(np.float32)
 
 
 def parse_policy_spec(spec: str) -> tuple[str, dict[str, Any]]:
@@ -429,6 +471,7 @@ def load_sb3(path: str) -> Any:
 
 
 __all__ = [
+    "ExpertGrid",
     "ExpertPolicy",
     "Policy",
     "RandomPolicy",

@@ -174,6 +174,55 @@ def test_a_law_grid_adds_control3s_barrier_radius_to_the_front():
     assert rows[0]["time_to_eps_mean"] < rows[1]["time_to_eps_mean"]
 
 
+def _same(a, b) -> bool:
+    import numpy as np
+
+    return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+
+
+def test_the_front_in_one_batch_is_each_point_run_alone(monkeypatch):
+    """``analytic_front`` runs its grid points side by side (an ``ExpertGrid`` over blocks of
+    envs); each block's episodes are exactly the point's own run — here with episodes that end
+    early (a collision terminates them) at different steps, split over two batches."""
+    import baselines.evaluate as ev
+    from baselines.policies import ExpertGrid, expert_from_params
+
+    env = dict(scenario="collision-star", randomize=True, terminate_on_collision=True,
+               max_cycles=120)  # fmt: skip
+    seeds = split_seeds("validation", 4)
+    monkeypatch.setattr(ev, "FRONT_BATCH_ENVS", 12)  # 3 points per batch: batches of 3 and 1
+    rows = analytic_front(env, seeds, k_grid=(1.0, 3.0), gain_grid=(1.0, 4.0))
+    core = ev.make_core(env, 1)
+    alone = []
+    for r in rows:
+        pol = expert_from_params(core, ev.front_params(r))
+        pol.env_action = "torque"
+        alone.append((pol, ev.run_episodes(pol, seeds, env)))
+        assert {k: r[k] for k in alone[-1][1].summary()} == pytest.approx(
+            alone[-1][1].summary(), nan_ok=True, rel=0, abs=0
+        ), r["spec"]
+    lengths = {len(eb.t) for _, eb in alone}
+    assert len(lengths) > 1, "the check needs points whose episodes end at different steps"
+    grid = ExpertGrid([p for p, _ in alone], len(seeds))
+    grid.env_action = "torque"
+    for (_, eb), got in zip(alone, ev.run_blocks(grid, seeds, env, len(alone)), strict=True):
+        for field in eb.__dataclass_fields__:
+            assert _same(getattr(got, field), getattr(eb, field)), field
+
+
+def test_an_expert_grid_takes_experts_that_differ_in_k_and_gain_only():
+    from baselines.evaluate import make_core
+    from baselines.policies import ExpertGrid, expert_from_params
+
+    core = make_core({"scenario": "collision-star"}, 1)
+    a = expert_from_params(core, {"law": "control3", "k": 1})
+    b = expert_from_params(core, {"law": "control3", "k": 2, "R": 0.5})
+    with pytest.raises(ValueError, match="differs from .* in more than k and position_gain"):
+        ExpertGrid([a, b], 2)
+    with pytest.raises(ValueError, match="obs has 3 envs, expected 1 experts × 2"):
+        ExpertGrid([a], 2).act_batch(core.observe().repeat(3, 0))
+
+
 def test_report_refuses_a_malformed_law_grid(capsys):
     from training.report import main as report_main
 
@@ -183,6 +232,9 @@ def test_report_refuses_a_malformed_law_grid(capsys):
     assert report_main(["--law-grid", "Q=1,2", "--episodes", "1", "--tune-episodes", "1",
                         "--config", "training/configs/collision.yaml"]) == 2  # fmt: skip
     assert "unknown parameter(s) ['Q']" in capsys.readouterr().out
+    assert report_main(["--law-grid", "R=0.5", "--law-grid", "R=1", "--episodes", "1",
+                        "--config", "training/configs/collision.yaml"]) == 2  # fmt: skip
+    assert "--law-grid: ['R'] given more than once" in capsys.readouterr().out
 
 
 def test_no_policy_beats_the_filters_speed_limit_bound():

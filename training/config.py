@@ -306,6 +306,28 @@ def validation_env(cfg: dict[str, Any]) -> dict[str, Any]:
     return env
 
 
+def cli_env(
+    config: str | Path | None,
+    options: list[str] | None = None,
+    *,
+    scenario: str | None = None,
+    randomize: bool = False,
+    base: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The env options a command line names (``baselines.evaluate``, ``training.report``,
+    ``training.scan``): ``config``'s env section (without one, ``base``, else none), then
+    ``--scenario``, then ``--randomize`` (the default distribution unless the config has one),
+    then the ``--option key=value`` entries (:func:`~setagg_env.options.merge_env`)."""
+    from setagg_env.options import parse_options
+
+    env = dict(load_config(config)["env"] if config else base or {})
+    if scenario:
+        env["scenario"] = scenario
+    if randomize:
+        env.setdefault("randomize", True)
+    return merge_env(env, parse_options(options))
+
+
 def code_commit() -> str:
     """The short hash of the checkout's HEAD (``"unknown"`` outside a git checkout): the commit
     a run or a report came from."""
@@ -325,6 +347,7 @@ __all__ = [
     "PPOConfig",
     "SACConfig",
     "TrainConfig",
+    "cli_env",
     "code_commit",
     "load_config",
     "schema_defaults",

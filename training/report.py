@@ -40,7 +40,7 @@ from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
 from training.config import code_commit
 
-from .config import load_config, validation_env
+from .config import DEFAULT, cli_env, validation_env
 
 METRICS = [k for k, _ in COLUMNS] + ["clipped_frac"]
 
@@ -865,9 +865,8 @@ def config_env(name: str) -> dict[str, Any]:
     """The env options a report's ``config`` string names: ``"CFG --option k=v ..."`` (as
     :func:`main` writes it; ``--front-option`` entries are the second front's, not the env's)."""
     words = name.split()
-    path = words[0] if words and not words[0].startswith("--") else None
-    opts = [v for f, v in zip(words, words[1:], strict=False) if f == "--option"]
-    return merge_env(load_config(path)["env"], parse_options(opts))
+    path = words[0] if words and not words[0].startswith("--") else DEFAULT
+    return cli_env(path, [v for f, v in zip(words, words[1:], strict=False) if f == "--option"])
 
 
 def _grid_str(values: Any) -> str:
@@ -880,6 +879,15 @@ def _law_grid(text: str) -> tuple[str, tuple[float, ...]]:
     if not eq or not name.strip():
         raise argparse.ArgumentTypeError(f"expected NAME=V1,V2,..., e.g. R=0.5,1,2; got {text!r}")
     return name.strip(), _grid(vals)
+
+
+def _named_grid(pairs: list[tuple[str, tuple[float, ...]]], flag: str) -> dict[str, Any]:
+    """``--law-grid`` pairs as a dict; a name given twice is refused (not silently replaced)."""
+    names = [n for n, _ in pairs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{flag}: {twice} given more than once; list every value in one flag")
+    return dict(pairs)
 
 
 def _grid(text: str) -> tuple[float, ...]:
@@ -979,15 +987,12 @@ def main(argv: list[str] | None = None) -> int:
     one_thread()
     try:
         groups = {g[0]: [Path(p) for p in g[1:]] for g in args.group}
-        if args.config:
-            env_opts = load_config(args.config)["env"]
-        elif groups:
+        base = None
+        if groups and not args.config:  # the first run's own env
             from baselines.policies import model_config
 
-            env_opts = model_config(run_model(next(iter(groups.values()))[0], args.model))["env"]
-        else:
-            env_opts = load_config()["env"]
-        env_opts = merge_env(env_opts, parse_options(args.option))
+            base = model_config(run_model(next(iter(groups.values()))[0], args.model))["env"]
+        env_opts = cli_env(args.config or (None if groups else DEFAULT), args.option, base=base)
         front_options = parse_options(args.front_option)
         config_name = " ".join(
             [args.config or ""]
@@ -1007,7 +1012,7 @@ def main(argv: list[str] | None = None) -> int:
             config_name=config_name.strip(),
             seed=args.seed,
             checkpoints=args.checkpoints,
-            law_grid=dict(args.law_grid) or None,
+            law_grid=_named_grid(args.law_grid, "--law-grid") or None,
             front_options=front_options or None,
         )
     except ValueError as exc:

@@ -36,9 +36,8 @@ from baselines.evaluate import (
     split_seeds,
 )
 from setagg_env.formatting import fmt, json_clean
-from setagg_env.options import merge_env, parse_options
-from training.config import code_commit, load_config
-from training.report import _grid, _grid_str, _law_grid, front_staircase
+from training.config import cli_env, code_commit
+from training.report import _grid, _grid_str, _law_grid, _named_grid, front_staircase
 
 #: the front grid's marker per law (as in the report's front figure)
 FRONT_MARKERS = {"control1": "o", "control2": "s", "control3": "^", "tracking": "v"}
@@ -176,15 +175,6 @@ def replot(folder: Path) -> None:
     scan_figure(res, res.get("title") or _title(law, res["header"]), folder / "scan.png")
 
 
-def _named_grid(pairs: list[tuple[str, tuple[float, ...]]], flag: str) -> dict[str, Any]:
-    """``--law-grid`` pairs as a dict; a name given twice is refused (not silently replaced)."""
-    names = [n for n, _ in pairs]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"{flag}: {twice} given more than once; list every value in one flag")
-    return dict(pairs)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m training.scan", description=__doc__.split("\n\n")[0]
@@ -225,10 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {args.episodes}")
-        env = load_config(args.config)["env"] if args.config else {}
-        if args.scenario:
-            env = {**env, "scenario": args.scenario}
-        env = merge_env(env, parse_options(args.option))
+        env = cli_env(args.config, args.option, scenario=args.scenario)
         make_core({**env, "action": "torque"}, 1)  # the options, checked before any episode
         seeds = split_seeds(args.split, args.episodes, args.seed)
         front = {"laws": args.front_law, "k_grid": args.front_k_grid,
