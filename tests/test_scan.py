@@ -34,7 +34,10 @@ def test_a_scan_of_the_fronts_own_points_reads_margin_one_on_its_front(tmp_path,
             assert p["margin"] < 1.0
     margins = [p["margin"] for p in res["points"]]
     assert margins == sorted(margins, reverse=True)
-    assert (tmp_path / "scan.png").is_file() and "| point |" in (tmp_path / "table.md").read_text()
+    md = (tmp_path / "table.md").read_text()
+    assert (tmp_path / "scan.png").is_file() and "| point |" in md
+    argv = [*COLL, "--law", "control3", *grid, *front, "--out", str(tmp_path), "--no-progress"]
+    assert res["argv"] == argv and f"Written by `python -m training.scan {argv[0]} " in md
     assert "| point |" in capsys.readouterr().out
     (tmp_path / "scan.png").unlink()  # --replot redraws it from table.json alone
     assert main(["--replot", str(tmp_path)]) == 0 and (tmp_path / "scan.png").is_file()

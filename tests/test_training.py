@@ -707,6 +707,18 @@ def test_report_option_sets_an_env_option_and_names_it(tmp_path, capsys):
     assert report_main([*args, "--option", "saturation=scale", "--out", str(tmp_path / "r")]) == 0
     table = json.loads((tmp_path / "r" / "table.json").read_text())
     assert table["config"] == "--option saturation=scale"
+    # the command that wrote it, beside the table: shell-quoted, it parses back to the same argv
+    import shlex
+
+    cmd = table["command"]
+    assert shlex.split(cmd)[3:] == [
+        *args,
+        "--option",
+        "saturation=scale",
+        "--out",
+        str(tmp_path / "r"),
+    ]
+    assert f"Written by `{cmd}`" in (tmp_path / "r" / "table.md").read_text()
     # --front-option: the same grid again under clipping, every target against the union
     bad = [*args, "--front-option", "saturation=bogus", "--out", str(tmp_path / "fb")]
     assert report_main(bad) == 2 and not (tmp_path / "fb").exists()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 import textwrap
 import time
 from pathlib import Path
@@ -738,13 +739,16 @@ def report(
     checkpoints: bool = False,
     law_grid: dict[str, Any] | None = None,
     front_options: dict[str, Any] | None = None,
+    command: str | None = None,
 ) -> dict[str, Any]:
     """Every table and figure of one scenario into ``out``; returns the results dict.
     ``seed``: offset into the test split (the same for every policy and grid point);
     ``checkpoints``: also every checkpoint of every run on the test seeds (``checkpoints.csv``,
     ``checkpoints.png``); ``law_grid``: more law parameters for the front (``{"R": (0.5, 2)}``);
     ``front_options``: env options (over ``env_opts``) of a second run of the grid on the same
-    seeds, e.g. ``{"saturation": "clip"}``: every target is then against the union of both."""
+    seeds, e.g. ``{"saturation": "clip"}``: every target is then against the union of both;
+    ``command``: the command line that wrote the report (kept in ``table.md`` and
+    ``table.json``)."""
     t0 = time.time()
     from .train import checkpoint_folders
 
@@ -787,11 +791,14 @@ def report(
     if front_options:
         union = f"the union of the grid in this env and under {opt_str(front_options)}"
         md += f"\nEvery target is against {union}.\n"
+    if command:
+        md += f"\nWritten by `{command}` (commit `{code_commit()}`).\n"
     (out / "table.md").write_text(md)
     res = {
         "title": title,
         "commit": code_commit(),
         "config": config_name,
+        "command": command,
         "rows": rows,
         "tuned": tuned,
         "grid": grid,
@@ -867,6 +874,13 @@ def config_env(name: str) -> dict[str, Any]:
     words = name.split()
     path = words[0] if words and not words[0].startswith("--") else DEFAULT
     return cli_env(path, [v for f, v in zip(words, words[1:], strict=False) if f == "--option"])
+
+
+def command_line(module: str, argv: list[str]) -> str:
+    """``python -m MODULE ARGS`` as a shell would take it back (``shlex.join``)."""
+    import shlex
+
+    return shlex.join(["python", "-m", module, *argv])
 
 
 def _grid_str(values: Any) -> str:
@@ -1014,6 +1028,7 @@ def main(argv: list[str] | None = None) -> int:
             checkpoints=args.checkpoints,
             law_grid=_named_grid(args.law_grid, "--law-grid") or None,
             front_options=front_options or None,
+            command=command_line("training.report", sys.argv[1:] if argv is None else argv),
         )
     except ValueError as exc:
         print(f"error: {exc}")

@@ -37,7 +37,7 @@ from baselines.evaluate import (
 )
 from setagg_env.formatting import fmt, json_clean
 from training.config import cli_env, code_commit
-from training.report import _grid, _grid_str, _law_grid, _named_grid, front_staircase
+from training.report import _grid, _grid_str, _law_grid, _named_grid, command_line, front_staircase
 
 #: the front grid's marker per law (as in the report's front figure)
 FRONT_MARKERS = {"control1": "o", "control2": "s", "control3": "^", "tracking": "v"}
@@ -235,10 +235,11 @@ def main(argv: list[str] | None = None) -> int:
         + "".join(f" --option {o}" for o in args.option)
         + f", commit {code_commit()}"
     )
-    md = table_md(res, header)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    md = table_md(res, header) + f"\nWritten by `{command_line('training.scan', argv)}`.\n"
     (out / "table.md").write_text(md)
     title = _title(args.law, header)
-    meta = {"header": header, "title": title, "argv": list(sys.argv[1:] if argv is None else argv)}
+    meta = {"header": header, "title": title, "argv": argv}
     (out / "table.json").write_text(json.dumps(json_clean({**meta, **res}), indent=1))
     scan_figure(res, title, out / "scan.png")
     print(md)
