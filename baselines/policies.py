@@ -204,6 +204,40 @@ class ExpertPolicy(Policy):
         return ((tau - base) / (amap.scale * self.tau_max)).astype(np.float32)
 
 
+class PolicyBlocks(Policy):
+    """Policies side by side, one per block of ``block`` consecutive envs, each acting on its
+    own block's rows only: several policies' episodes on the same seeds in one env batch
+    (``baselines.evaluate.run_blocks``; e.g. validation's deterministic and stochastic passes).
+    They must act in one action space (``env_action``)."""
+
+    name = "blocks"
+
+    def __init__(self, policies: list[Policy], block: int) -> None:
+        acts = {getattr(p, "env_action", None) for p in policies}
+        if not policies or block < 1 or len(acts) > 1:
+            raise ValueError(
+                "PolicyBlocks needs at least one policy, block >= 1 and one action space for "
+                f"all (env_action: {sorted(map(str, acts))})"
+            )
+        self.policies, self.block = list(policies), int(block)
+        self.env_action = acts.pop()
+
+    def reset(self, seed: int | None = None) -> None:
+        for p in self.policies:
+            p.reset(seed)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        B = self.block
+        if np.shape(obs)[0] != B * len(self.policies):
+            raise ValueError(
+                f"PolicyBlocks: obs has {np.shape(obs)[0]} envs, expected "
+                f"{len(self.policies)} policies × {B}"
+            )
+        return np.concatenate(
+            [p.act_batch(obs[i * B : (i + 1) * B]) for i, p in enumerate(self.policies)], axis=0
+        )
+
+
 class ExpertGrid(Policy):
     """Experts that differ only in ``k`` and ``position_gain``, one per block of ``block``
     consecutive envs: one law evaluation per step over every block (:meth:`Law.local` with
@@ -474,6 +508,7 @@ __all__ = [
     "ExpertGrid",
     "ExpertPolicy",
     "Policy",
+    "PolicyBlocks",
     "RandomPolicy",
     "SB3Policy",
     "ZeroPolicy",

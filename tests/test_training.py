@@ -227,11 +227,25 @@ def test_gains_vec_env_at_zero_action_is_the_base_law():
         ({"algo": "sac", "ppo": {"log_std_final": -4}}, "log_std_final .* is built for algo: ppo"),
         ({"ppo": {"log_std_frac": 0.0}}, r"ppo.log_std_frac must be in \(0, 1\]"),
         ({"tries": 11}, "tries must be 1-10"),
+        ({"time_limit_s": 0}, "time_limit_s must be a positive number of seconds, or null"),
+        ({"time_limit_s": -60}, "time_limit_s must be a positive number of seconds, or null"),
     ],
 )
 def test_config_schema_refuses_naming_the_key(over, match):
     with pytest.raises(ValueError, match=match):
         load_config(**over)
+
+
+def test_an_explicit_null_override_is_applied_not_skipped():
+    """``--set time_limit_s=null`` (``load_config(time_limit_s=None)``) removes the default's
+    time limit, so the σ schedule follows the agent-steps alone (runs repeat bit for bit)."""
+    from training.train import log_std_at
+
+    assert load_config()["time_limit_s"] == 840
+    cfg = load_config(time_limit_s=None)
+    assert cfg["time_limit_s"] is None
+    assert log_std_at(cfg, 0, elapsed_s=5.0) == cfg["ppo"]["log_std_init"]
+    assert log_std_at(load_config(), 0, elapsed_s=5.0) != cfg["ppo"]["log_std_init"]
 
 
 def test_config_schema_coerces_yaml_numbers(tmp_path):

@@ -176,6 +176,11 @@ class TrainConfig:
                 f"tries must be 1-10 (try i's training episodes start 1,000·i seeds into the "
                 f"seed's block of 10,000), got {self.tries}"
             )
+        if self.time_limit_s is not None and not 0 < self.time_limit_s < math.inf:
+            raise ValueError(
+                f"time_limit_s must be a positive number of seconds, or null for no limit, "
+                f"got {self.time_limit_s}"
+            )
         if self.eval_max_cycles is not None and self.eval_max_cycles < 1:
             raise ValueError(
                 f"eval_max_cycles must be >= 1 env steps or null, got {self.eval_max_cycles}"
@@ -270,15 +275,15 @@ def schema_defaults() -> dict[str, Any]:
 
 def load_config(path: str | Path | None = None, **overrides: Any) -> dict[str, Any]:
     """The default config, updated by the YAML file at ``path`` and then ``overrides``
-    (``None`` values skipped; ``env`` merges option by option), checked by the schema."""
+    (``env`` merges option by option; a ``None`` is YAML's ``null``, e.g. ``time_limit_s=None``:
+    no time limit), checked by the schema."""
     cfg = load_yaml_file(DEFAULT) or {}
     if path is not None:
         user = load_yaml_file(path) or {}
         if not isinstance(user, dict):
             raise ValueError(f"config file {str(path)!r} must hold a mapping")
         cfg = _merge_config(cfg, user)
-    over = {k: v for k, v in overrides.items() if v is not None}
-    cfg = _merge_config(cfg, over)
+    cfg = _merge_config(cfg, overrides)
     return dataclasses.asdict(_build(TrainConfig, cfg))
 
 

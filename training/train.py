@@ -25,8 +25,15 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from baselines.evaluate import SEED_SPLITS, make_policy, rank_key, run_episodes, split_seeds
-from baselines.policies import ExpertPolicy, SB3Policy, log_features
+from baselines.evaluate import (
+    SEED_SPLITS,
+    make_policy,
+    rank_key,
+    run_blocks,
+    run_episodes,
+    split_seeds,
+)
+from baselines.policies import ExpertPolicy, PolicyBlocks, SB3Policy, log_features
 from setagg_env.envs.vec_env import SetAggVecEnv
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
@@ -349,11 +356,13 @@ def _callback(
 
         def _validate(self) -> None:
             t_eval = time.time()
-            s = run_episodes(self._policy(True), seeds, env_opts).summary()
+            # the deterministic and the stochastic pass side by side in one env batch
+            pols = [self._policy(True)] + [self._policy(False)] * bool(cfg["eval_stochastic"])
+            s, *st = [eb.summary() for eb in run_blocks(PolicyBlocks(pols, len(seeds)), seeds,
+                                                        env_opts, len(pols))]  # fmt: skip
             row = {"timesteps": int(self.num_timesteps), "wall_s": time.time() - self.t0, **s}
-            if cfg["eval_stochastic"]:
-                st = run_episodes(self._policy(False), seeds, env_opts).summary()
-                row.update({f"stoch_{k}": v for k, v in st.items()})
+            if st:
+                row.update({f"stoch_{k}": v for k, v in st[0].items()})
             row["eval_s"] = time.time() - t_eval
             self.rows.append(row)
             for k in ("success_rate", "time_to_eps_mean", "final_dist_mean", "energy_mean"):
