@@ -251,7 +251,7 @@ class ExpertGrid(Policy):
         first = experts[0]
         same = {**first.law.to_dict(), "k": 0}
         for e in experts:
-            if {**e.law.to_dict(), "k": 0} != same or e.schedule is not None or e._zero:
+            if {**e.law.to_dict(), "k": 0} != same or e.schedule is not None:
                 raise ValueError(
                     f"ExpertGrid: {e.label()} differs from {first.label()} in more than k and "
                     "position_gain (or has a gain schedule); run it on its own"

@@ -223,6 +223,24 @@ def test_an_expert_grid_takes_experts_that_differ_in_k_and_gain_only():
         ExpertGrid([a], 2).act_batch(core.observe().repeat(3, 0))
 
 
+def test_policies_side_by_side_are_each_policy_run_alone():
+    """``PolicyBlocks`` (a validation's two passes in one batch): each block's episodes are the
+    policy's own run, a seeded random policy's draws included; one action space for all."""
+    import baselines.evaluate as ev
+    from baselines.policies import PolicyBlocks
+
+    seeds = split_seeds("validation", 3)
+    pols = [ev.make_policy(s, ENV) for s in ("expert:law=control2,k=2,position_gain=2", "random",
+                                              "zero")]  # fmt: skip
+    for got, p in zip(ev.run_blocks(PolicyBlocks(pols, 3), seeds, ENV, 3), pols, strict=True):
+        alone = ev.run_episodes(p, seeds, ENV)
+        for field in alone.__dataclass_fields__:
+            assert _same(getattr(got, field), getattr(alone, field)), (p.name, field)
+    pols[0].env_action = "gains"
+    with pytest.raises(ValueError, match="one action space for all"):
+        PolicyBlocks(pols, 3)
+
+
 def test_report_refuses_a_malformed_law_grid(capsys):
     from training.report import main as report_main
 
