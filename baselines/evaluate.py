@@ -141,6 +141,7 @@ def run_blocks(
     traj, ts = [b.q[first].copy()], [b.t[first].copy()]
     last_dist = np.zeros(E)
     success_now = np.zeros(E, dtype=bool)
+    spread_counts = b.reward_fn.needs_spread  # collision-avoiding laws: ε of X_0 alone
     while alive.any():
         act = policy.act_batch(obs)
         act = np.where(alive[:, None, None], act, 0.0)
@@ -159,7 +160,7 @@ def run_blocks(
             active += np.where(alive, info["filter_active"].mean(-1), 0.0)
             infeasible += np.where(alive, info["filter_infeasible"].sum(-1), 0)
         d0 = info["dist_to_x0"].max(-1)
-        ok = b.at_target(d0, mt.max_pair_distance(b.q))
+        ok = b.at_target(d0, mt.max_pair_distance(b.q) if spread_counts else None)
         t_now = b.t
         ok_since = np.where(alive & ok & np.isnan(ok_since), t_now, ok_since)
         ok_since = np.where(alive & ~ok, np.nan, ok_since)

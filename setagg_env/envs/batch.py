@@ -419,7 +419,7 @@ class BatchCore:
         (a collision-avoiding law), where only the distance to X_0 counts."""
         return self.reward_fn.needs_spread
 
-    def at_target(self, d0: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    def at_target(self, d0: np.ndarray, spread: np.ndarray | None) -> np.ndarray:
         """``‖q_i‖_X0 < ε`` and (without collision avoidance) pair spread ``< ε``."""
         return self.reward_fn.at_target(d0, spread)
 

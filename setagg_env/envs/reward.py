@@ -83,8 +83,9 @@ class Reward:
         fe.polygon_distance(np.ascontiguousarray(x).reshape(-1, 2), *self.x0_rings, out.reshape(-1))
         return out
 
-    def at_target(self, d0: np.ndarray, spread: np.ndarray) -> np.ndarray:
-        """``‖q_i‖_X0 < ε`` and (without collision avoidance) pair spread ``< ε``."""
+    def at_target(self, d0: np.ndarray, spread: np.ndarray | None) -> np.ndarray:
+        """``‖q_i‖_X0 < ε`` and (without collision avoidance, :attr:`needs_spread`) pair spread
+        ``< ε`` (``spread`` may be ``None`` where it does not count)."""
         ok = d0 < self.eps
         return ok & (spread < self.eps) if self.needs_spread else ok
 
