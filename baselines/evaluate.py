@@ -111,6 +111,31 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     return run_blocks(policy, seeds, env_options, 1)[0]
 
 
+def run_many(
+    policies: list[Policy], seeds: list[int], env_options: dict[str, Any]
+) -> list[EpisodeBatch]:
+    """:func:`run_episodes` of each policy on the same ``seeds``, those that run under the same
+    env options (:func:`policy_env_options`: one action space) side by side in one env batch
+    (:class:`~baselines.policies.PolicyBlocks`, up to :data:`FRONT_BATCH_ENVS` envs); each
+    result exactly the policy's run alone, in the order given."""
+    from .policies import PolicyBlocks
+
+    groups: dict[str, list[int]] = {}
+    for i, p in enumerate(policies):
+        key = json.dumps(policy_env_options(p, env_options), sort_keys=True, default=str)
+        groups.setdefault(key, []).append(i)
+    out: list[EpisodeBatch | None] = [None] * len(policies)
+    per_batch = max(1, FRONT_BATCH_ENVS // len(seeds))
+    for idx in groups.values():
+        for lo in range(0, len(idx), per_batch):
+            part = idx[lo : lo + per_batch]
+            pols = [policies[i] for i in part]
+            one = pols[0] if len(pols) == 1 else PolicyBlocks(pols, len(seeds))
+            for i, eb in zip(part, run_blocks(one, seeds, env_options, len(pols)), strict=True):
+                out[i] = eb
+    return out  # type: ignore[return-value]
+
+
 def run_blocks(
     policy: Policy, seeds: list[int], env_options: dict[str, Any], blocks: int
 ) -> list[EpisodeBatch]:
@@ -678,15 +703,16 @@ def evaluate(
     except ImportError:  # pragma: no cover
         tqdm = None
     it = tqdm(policies, desc="policies", disable=not progress) if tqdm else policies
-    for spec in it:
-        pol = make_policy(spec, env_options, tune_seeds=split_seeds("train", min(episodes, 20)))
-        for suffix, opts in variants:
+    tune = split_seeds("train", min(episodes, 20))
+    pols = [make_policy(spec, env_options, tune_seeds=tune) for spec in it]
+    runs = [run_many(pols, seeds, opts) for _, opts in variants]  # side by side per variant
+    for j, (spec, pol) in enumerate(zip(policies, pols, strict=True)):
+        for (suffix, _), ebs in zip(variants, runs, strict=True):
             name = getattr(pol, "name", spec) + suffix
             if name in results:
                 name = f"{name}#{len(results)}"
-            eb = run_episodes(pol, seeds, opts)
-            batches[name] = eb
-            results[name] = eb.summary()
+            batches[name] = ebs[j]
+            results[name] = ebs[j].summary()
             if getattr(pol, "name", spec) == "tuned-expert":
                 results[name]["k"] = pol.law.k
                 results[name]["position_gain"] = pol.position_gain

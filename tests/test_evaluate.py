@@ -3,6 +3,7 @@ line, and figures that show what a NaN means."""
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -239,6 +240,24 @@ def test_policies_side_by_side_are_each_policy_run_alone():
     pols[0].env_action = "gains"
     with pytest.raises(ValueError, match="one action space for all"):
         PolicyBlocks(pols, 3)
+
+
+def test_run_many_groups_by_action_space_and_keeps_each_run_and_the_order():
+    """``run_many`` (evaluate's, the report's and validation's policies side by side): a learned
+    model in its gains space and the torque-space policies run in their own batches, each
+    result the policy's run alone, in the order given."""
+    import baselines.evaluate as ev
+    from baselines.policies import model_config
+
+    model = "docs/results/models/fixed-default-80M"
+    env = {**model_config(model)["env"], "max_cycles": 80}
+    seeds = split_seeds("test", 3)
+    pols = [ev.make_policy(s, env) for s in ("random", model, "expert", "zero")]
+    assert len({json.dumps(ev.policy_env_options(p, env), sort_keys=True) for p in pols}) == 2
+    for p, got in zip(pols, ev.run_many(pols, seeds, env), strict=True):
+        alone = ev.run_episodes(p, seeds, env)
+        for field in alone.__dataclass_fields__:
+            assert _same(getattr(got, field), getattr(alone, field)), (p.name, field)
 
 
 def test_report_refuses_a_malformed_law_grid(capsys):

@@ -34,6 +34,7 @@ from baselines.evaluate import (
     make_policy,
     pareto,
     run_episodes,
+    run_many,
     split_seeds,
     tune_expert,
 )
@@ -422,14 +423,15 @@ def _baseline_rows(
     """Table rows of the paper's expert, the tuned expert and the baselines on the test seeds;
     returns ``(rows, expert summary)``."""
     rows: dict[str, list[dict[str, float]]] = {}
-    for spec in baselines or ["expert", "zero", "random"]:
-        pol = make_policy(spec, env_opts)
+    specs = list(baselines or ["expert", "zero", "random"])
+    if "expert" not in specs:
+        specs.append("expert")  # the paper's expert's row is always in the table
+    pols = [make_policy(spec, env_opts) for spec in specs]
+    for spec, pol, eb in zip(specs, pols, run_many(pols, test, env_opts), strict=True):
         # an expert with gains (or a schedule) is its own row, named by the spec that rebuilds it
         name = pol.label() if pol.name == "expert" and spec != "expert" else pol.name
-        rows[name] = [run_episodes(pol, test, env_opts).summary()]
-    expert = rows.get(
-        "expert", [run_episodes(make_policy("expert", env_opts), test, env_opts).summary()]
-    )[0]
+        rows[name] = [eb.summary()]
+    expert = rows["expert"][0]
     rows = {"expert": [expert], f"tuned expert ({tuned['spec']})": [tuned["test"]], **rows}
     return rows, expert
 
@@ -447,9 +449,10 @@ def _learned_groups(
     learned: dict[str, list[dict[str, Any]]] = {}
     for name, runs in groups.items():
         per = []
-        for r, label in zip(runs, run_names(runs)):
-            pol = make_policy(str(run_model(r, which)), env_opts)
-            s = run_episodes(pol, test, env_opts).summary()
+        pols = [make_policy(str(run_model(r, which)), env_opts) for r in runs]
+        ebs = run_many(pols, test, env_opts)  # a group's runs side by side
+        for r, label, eb in zip(runs, run_names(runs), ebs, strict=True):
+            s = eb.summary()
             s["target"] = beats_front(s, grid)
             if which == "best":
                 s["selected_steps"] = selected_steps(Path(r))

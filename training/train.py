@@ -29,11 +29,11 @@ from baselines.evaluate import (
     SEED_SPLITS,
     make_policy,
     rank_key,
-    run_blocks,
     run_episodes,
+    run_many,
     split_seeds,
 )
-from baselines.policies import ExpertPolicy, PolicyBlocks, SB3Policy, log_features
+from baselines.policies import ExpertPolicy, SB3Policy, log_features
 from setagg_env.envs.vec_env import SetAggVecEnv
 from setagg_env.formatting import fmt, json_clean
 from setagg_env.options import merge_env, parse_options
@@ -358,8 +358,7 @@ def _callback(
             t_eval = time.time()
             # the deterministic and the stochastic pass side by side in one env batch
             pols = [self._policy(True)] + [self._policy(False)] * bool(cfg["eval_stochastic"])
-            s, *st = [eb.summary() for eb in run_blocks(PolicyBlocks(pols, len(seeds)), seeds,
-                                                        env_opts, len(pols))]  # fmt: skip
+            s, *st = [eb.summary() for eb in run_many(pols, seeds, env_opts)]
             row = {"timesteps": int(self.num_timesteps), "wall_s": time.time() - self.t0, **s}
             if st:
                 row.update({f"stoch_{k}": v for k, v in st[0].items()})
