@@ -120,10 +120,12 @@ def run_many(
     result exactly the policy's run alone, in the order given."""
     from .policies import PolicyBlocks
 
-    groups: dict[str, list[int]] = {}
+    groups: dict[tuple[str, int], list[int]] = {}
+    seen: dict[int, int] = {}
     for i, p in enumerate(policies):
         key = json.dumps(policy_env_options(p, env_options), sort_keys=True, default=str)
-        groups.setdefault(key, []).append(i)
+        seen[id(p)] = seen.get(id(p), -1) + 1  # one policy given twice: a batch per time
+        groups.setdefault((key, seen[id(p)]), []).append(i)
     out: list[EpisodeBatch | None] = [None] * len(policies)
     per_batch = max(1, FRONT_BATCH_ENVS // len(seeds))
     for idx in groups.values():

@@ -254,6 +254,7 @@ def test_run_many_groups_by_action_space_and_keeps_each_run_and_the_order():
     seeds = split_seeds("test", 3)
     pols = [ev.make_policy(s, env) for s in ("random", model, "expert", "zero")]
     assert len({json.dumps(ev.policy_env_options(p, env), sort_keys=True) for p in pols}) == 2
+    pols.append(pols[0])  # one seeded random policy twice: each time as alone
     for p, got in zip(pols, ev.run_many(pols, seeds, env), strict=True):
         alone = ev.run_episodes(p, seeds, env)
         for field in alone.__dataclass_fields__:
