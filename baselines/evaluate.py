@@ -111,28 +111,38 @@ def run_episodes(policy: Policy, seeds: list[int], env_options: dict[str, Any]) 
     return run_blocks(policy, seeds, env_options, 1)[0]
 
 
+#: envs per batch of :func:`run_many` (policies or grid points × seeds side by side)
+FRONT_BATCH_ENVS = 2048
+
+
 def run_many(
     policies: list[Policy], seeds: list[int], env_options: dict[str, Any]
 ) -> list[EpisodeBatch]:
     """:func:`run_episodes` of each policy on the same ``seeds``, those that run under the same
     env options (:func:`policy_env_options`: one action space) side by side in one env batch
-    (:class:`~baselines.policies.PolicyBlocks`, up to :data:`FRONT_BATCH_ENVS` envs); each
-    result exactly the policy's run alone, in the order given."""
+    of up to :data:`FRONT_BATCH_ENVS` envs — experts of one law that differ in k and position
+    gain as an :class:`~baselines.policies.ExpertGrid` (one law evaluation per step), others as
+    :class:`~baselines.policies.PolicyBlocks`; each result exactly the policy's run alone, in
+    the order given."""
     from .policies import PolicyBlocks
 
-    groups: dict[tuple[str, int], list[int]] = {}
+    groups: dict[tuple[str, str | None, int], list[int]] = {}
     seen: dict[int, int] = {}
     for i, p in enumerate(policies):
         key = json.dumps(policy_env_options(p, env_options), sort_keys=True, default=str)
         seen[id(p)] = seen.get(id(p), -1) + 1  # one policy given twice: a batch per time
-        groups.setdefault((key, seen[id(p)]), []).append(i)
+        groups.setdefault((key, ExpertGrid.key(p), seen[id(p)]), []).append(i)
     out: list[EpisodeBatch | None] = [None] * len(policies)
     per_batch = max(1, FRONT_BATCH_ENVS // len(seeds))
-    for idx in groups.values():
+    for (_, grid_key, _), idx in groups.items():
         for lo in range(0, len(idx), per_batch):
             part = idx[lo : lo + per_batch]
             pols = [policies[i] for i in part]
-            one = pols[0] if len(pols) == 1 else PolicyBlocks(pols, len(seeds))
+            if len(pols) == 1:
+                one = pols[0]
+            else:
+                one = (ExpertGrid if grid_key else PolicyBlocks)(pols, len(seeds))
+                one.env_action = getattr(pols[0], "env_action", None)
             for i, eb in zip(part, run_blocks(one, seeds, env_options, len(pols)), strict=True):
                 out[i] = eb
     return out  # type: ignore[return-value]
@@ -265,10 +275,6 @@ def check_front(
     return extras
 
 
-#: envs per batch of :func:`analytic_front` (grid points × seeds side by side)
-FRONT_BATCH_ENVS = 2048
-
-
 def analytic_front(
     env_options: dict[str, Any],
     seeds: list[int],
@@ -285,32 +291,27 @@ def analytic_front(
     env = make_core({**env_options, "action": "torque"}, 1)
     extras = check_front(env_options, laws, law_grid, env)
     rows = []
-    per_batch = max(1, FRONT_BATCH_ENVS // len(seeds))
     for law in laws or front_laws(env_options):
-        for extra in extras:
+        for extra in extras:  # one law's k × gain points side by side (run_many: ExpertGrid)
             pols = []
             for k in k_grid:
                 for g in gain_grid:
                     pol = expert_from_params(env, {"law": law, "k": k, "position_gain": g, **extra})
                     pol.env_action = "torque"
                     pols.append((pol, k, g))
-            for lo in range(0, len(pols), per_batch):  # grid points side by side in one batch
-                chunk = pols[lo : lo + per_batch]
-                grid = ExpertGrid([p for p, _, _ in chunk], len(seeds))
-                grid.env_action = "torque"
-                ebs = run_blocks(grid, seeds, env_options, len(chunk))
-                for (pol, k, g), eb in zip(chunk, ebs, strict=True):
-                    s = eb.summary()
-                    rows.append(
-                        {"law": law, "k": k, "position_gain": g,
-                         "spec": pol.label(), "law_params": extra, **s}
-                    )  # fmt: skip
-                    if progress:
-                        print(
-                            f"  {pol.label():45s} success {s['success_rate']:.2f}  time to eps "
-                            f"{fmt(s['time_to_eps_mean'])} s  energy {fmt(s['energy_mean'])}",
-                            flush=True,
-                        )
+            ebs = run_many([p for p, _, _ in pols], seeds, env_options)
+            for (pol, k, g), eb in zip(pols, ebs, strict=True):
+                s = eb.summary()
+                rows.append(
+                    {"law": law, "k": k, "position_gain": g,
+                     "spec": pol.label(), "law_params": extra, **s}
+                )  # fmt: skip
+                if progress:
+                    print(
+                        f"  {pol.label():45s} success {s['success_rate']:.2f}  time to eps "
+                        f"{fmt(s['time_to_eps_mean'])} s  energy {fmt(s['energy_mean'])}",
+                        flush=True,
+                    )
     return rows
 
 

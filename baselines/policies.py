@@ -213,14 +213,16 @@ class PolicyBlocks(Policy):
     name = "blocks"
 
     def __init__(self, policies: list[Policy], block: int) -> None:
-        acts = {getattr(p, "env_action", None) for p in policies}
-        if not policies or block < 1 or len(acts) > 1:
+        import json
+
+        acts = [getattr(p, "env_action", None) for p in policies]  # a name or an action dict
+        if not policies or block < 1 or len({json.dumps(a, sort_keys=True) for a in acts}) > 1:
             raise ValueError(
                 "PolicyBlocks needs at least one policy, block >= 1 and one action space for "
-                f"all (env_action: {sorted(map(str, acts))})"
+                f"all (env_action: {sorted({str(a) for a in acts})})"
             )
         self.policies, self.block = list(policies), int(block)
-        self.env_action = acts.pop()
+        self.env_action = acts[0]
 
     def reset(self, seed: int | None = None) -> None:
         for p in self.policies:
@@ -248,19 +250,28 @@ class ExpertGrid(Policy):
     def __init__(self, experts: list[ExpertPolicy], block: int) -> None:
         if not experts or block < 1:
             raise ValueError("ExpertGrid needs at least one expert and block >= 1")
-        first = experts[0]
-        same = {**first.law.to_dict(), "k": 0}
-        for e in experts:
-            if {**e.law.to_dict(), "k": 0} != same or e.schedule is not None:
-                raise ValueError(
-                    f"ExpertGrid: {e.label()} differs from {first.label()} in more than k and "
-                    "position_gain (or has a gain schedule); run it on its own"
-                )
-            if not e.action_map.is_torque:
-                raise ValueError("ExpertGrid runs in the torque action space only")
-        self.experts, self.block, self.base = list(experts), int(block), first
+        keys = {self.key(e) for e in experts}
+        if None in keys or len(keys) > 1:
+            bad = next(e for e in experts if self.key(e) != self.key(experts[0]))
+            raise ValueError(
+                f"ExpertGrid: {bad.label()} differs from {experts[0].label()} in more than k "
+                "and position_gain (or has a gain schedule, or acts outside the torque space); "
+                "run it on its own"
+            )
+        self.experts, self.block, self.base = list(experts), int(block), experts[0]
         self._k = np.repeat([e.law.k for e in experts], block)[:, None, None]
         self._g = np.repeat([e.position_gain for e in experts], block)[:, None, None]
+
+    @staticmethod
+    def key(policy: Any) -> str | None:
+        """What experts batched in one grid share (their law but for ``k``), ``None`` for a
+        policy no grid takes (not an expert, a gain schedule, or outside the torque space)."""
+        p = policy
+        if not isinstance(p, ExpertPolicy) or p.schedule is not None:
+            return None
+        if not p.action_map.is_torque:
+            return None
+        return repr(sorted({**p.law.to_dict(), "k": 0}.items()))
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)

@@ -502,8 +502,10 @@ def checkpoint_margins(
             curve = _read_curve(Path(r))
             val = dict(zip(curve["timesteps"].astype(int), curve.get("margin", [])))
             chosen = selected_steps(Path(r))
-            for steps, f in checkpoint_folders(Path(r)):
-                s = run_episodes(make_policy(str(f), env_opts), test, env_opts).summary()
+            folders = checkpoint_folders(Path(r))
+            ebs = run_many([make_policy(str(f), env_opts) for _, f in folders], test, env_opts)
+            for (steps, _), eb in zip(folders, ebs, strict=True):
+                s = eb.summary()
                 row = {"group": name, "run": label, "steps": steps,
                        "validation_margin": float(val.get(steps, np.nan)),
                        "test_margin": beats_front(s, grid)["factor"],
