@@ -449,10 +449,10 @@ def test_shipped_learned_collision_policy_behind_the_filter(filtered: bool) -> N
 def test_speed_tracking_behind_the_filter_is_safe_and_cheaper_than_control3() -> None:
     """Our tracking law (control.SpeedTracking) behind the filter on the collision config's
     randomized collision-star, 6 test seeds: every episode reaches ε without a collision (closest
-    swept pair ≥ r); against control3's fastest point of the README's dense front (k=2.5, gain
-    0.85, R=0.5) on the same starts it uses less energy on every seed and is no slower on
-    average (README "A speed-tracking law behind the filter": 2.08 s at 113 against 2.34 s at
-    464 on 50 seeds)."""
+    swept pair ≥ r); against control3's fastest point of the dense front of docs/learning/
+    collision.md (k=2.5, gain 0.85, R=0.5) on the same starts it uses less energy on every seed
+    and is no slower on average ("A speed-tracking law behind the filter" there: 2.08 s at 113
+    against 2.34 s at 464 on 50 seeds)."""
     from baselines.evaluate import make_policy, run_episodes, split_seeds
     from training.config import load_config
 

@@ -1,6 +1,6 @@
-"""Every shipped model (``docs/results/models/NAME``, named in the README's results sections) is
+"""Every shipped model (``docs/results/models/NAME``, named in the pages of docs/learning/) is
 a complete model folder that loads with its own config and normalization and still does what
-its README row says on seeded test episodes."""
+its row there says on seeded test episodes."""
 
 from pathlib import Path
 
@@ -12,7 +12,7 @@ from baselines.policies import SB3Policy
 from training.config import load_config
 
 MODELS = Path(__file__).resolve().parents[1] / "docs/results/models"
-#: shipped to show a failure (the collision-star run's final model, README "collision-star")
+#: shipped to show a failure (the collision-star run's final model, docs/learning/collision.md)
 NOT_SUCCESSFUL = {"collision-star-final"}
 
 

@@ -1,8 +1,8 @@
-"""The README's learning results, regenerated from finished ``training.train`` runs: the
-analytic front (every applicable law over k × position gain), the tuned expert (tuned on
-training seeds, validated on validation seeds), baselines and learned rows on the same test
-seeds (mean ± std over training seeds), the 20 % target test, the front figure and the
-learning curves.
+"""The learning results (README "Results", docs/learning/), regenerated from finished
+``training.train`` runs: the analytic front (every applicable law over k × position gain), the
+tuned expert (tuned on training seeds, validated on validation seeds), baselines and learned
+rows on the same test seeds (mean ± std over training seeds), the 20 % target test, the front
+figure and the learning curves.
 
 ``python -m training.report --config training/configs/default.yaml --group wide-sigma
 runs/fixed-wide-s0 runs/fixed-wide-s1 --episodes 50 --out docs/results/fixed-wide-sigma``

@@ -579,7 +579,8 @@ def train(
         warnings.warn(
             f"ppo.overlap with threads {cfg['threads']}: the update's and the rollout's torch "
             "thread pools contend for the cores (3x slower than threads: 1 on this project's "
-            "2-core machine, README 'The update beside the rollout'); set threads: 1",
+            "2-core machine, docs/learning/fixed.md 'The update beside the rollout'); set "
+            "threads: 1",
             stacklevel=2,
         )
     from baselines.evaluate import make_core

@@ -77,7 +77,7 @@ def saturate(tau: np.ndarray, tau_max: float, mode: str = "clip") -> np.ndarray:
     """``tau (..., m)`` brought into ``[-tau_max, tau_max]^m``: ``"clip"`` clips each joint;
     ``"scale"`` multiplies each agent's torque by ``min(1, tau_max / max_d |tau_d|)``, so a
     saturated torque keeps the law's direction (per-joint clipping turns it, which can make a
-    high-gain control2 run away: README "Saturation")."""
+    high-gain control2 run away: docs/learning/switching.md "Saturation")."""
     if mode == "clip":
         return np.clip(tau, -tau_max, tau_max)
     peak = np.max(np.abs(tau), axis=-1, keepdims=True)

@@ -314,8 +314,8 @@ class SpeedTracking(CollisionAvoiding):
     it is meant behind the safety filter (``safety_filter``), on scenarios whose target asks
     every agent to be near X₀ but not at one point (collision-star, collision-complete); with
     ``v`` at or above the filter's ``v_max`` the agents cross at the speed the filter allows,
-    which control3's proportional pull reaches only far from the set (README "A speed-tracking
-    law behind the filter")."""
+    which control3's proportional pull reaches only far from the set (docs/learning/collision.md
+    "A speed-tracking law behind the filter")."""
 
     k: float = 2.0
     R: float = 0.75

@@ -1,11 +1,11 @@
-# Randomized collision-complete behind the safety filter, in the gains space around control3 at
-# the complete graph's own gain scale: k = 2.5, position gain 0.06, the barrier at R = 0.75 (as in
+# Randomized collision-complete behind the safety filter, in the gains space around control3 at the
+# complete graph's own gain scale: k = 2.5, position gain 0.06, the barrier at R = 0.75 (as in
 # collision_barrier.yaml). On the complete graph the consensus term sums over the 15 other agents,
 # so position gains of the issue's grid (>= 1) and of collision_barrier.yaml (0.5) are 10-100x too
 # stiff: the filter then brakes most of the time. The reward prices energy and drops the neighbour
-# term (as collision_schedule.yaml); selection by the margin against a front dense around the
-# base law (select_grid) on 32 validation episodes. Results: README "The complete graph's gain
-# scale". Evaluate with --config collision.yaml --scenario collision-complete.
+# term (as collision_schedule.yaml); selection by the margin against a front dense around the base
+# law (select_grid) on 32 validation episodes. Results: docs/learning/collision.md "The complete
+# graph's gain scale". Evaluate with --config collision.yaml --scenario collision-complete.
 num_envs: 32
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 100.0, collision: 10.0, success: 2.0, global_mix: 0.0}

@@ -1,12 +1,12 @@
 # Randomized collision-star behind the safety filter, in the gains space around our speed-tracking
 # law (control.SpeedTracking, "tracking": control3's avoidance at R = 0.75 with its set and
 # consensus terms replaced by a velocity command toward the own set, gain 2, capped at speed 2.4,
-# tracked with k = 2). The filter caps every agent at v_max = 2 rad/s; control3's proportional
-# pull reaches that speed only far from the set, the tracking law until it is near. Otherwise
+# tracked with k = 2). The filter caps every agent at v_max = 2 rad/s; control3's proportional pull
+# reaches that speed only far from the set, the tracking law until it is near. Otherwise
 # collision_schedule.yaml's recipe (low sigma, a reward that prices energy, no neighbour term),
 # selected by the margin against a control3 front around the dense front's limiting points
-# (select_grid) on 32 validation episodes. Results: README "A speed-tracking law behind the
-# filter". Evaluate with --config collision.yaml.
+# (select_grid) on 32 validation episodes. Results: docs/learning/collision.md "A speed-tracking law
+# behind the filter". Evaluate with --config collision.yaml.
 num_envs: 32
 env:
   reward: {x0: 1.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 100.0, collision: 10.0, success: 2.0, global_mix: 0.0}

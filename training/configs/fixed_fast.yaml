@@ -1,9 +1,9 @@
 # The previous default (fixed_sequential.yaml: randomized `fixed`, gains around control2
 # k = 2, g = 2, gSDE with log sigma -1 -> -4, the time-and-energy reward, the update after each
 # rollout) in a faster shape: 32x32 nets and 2 epochs per update instead of 64x64 and 4. End
-# to end 2.2-2.4x that default's agent-steps/s with one torch thread, 1.4-1.7x with two (README
-# "Throughput of end-to-end training"), but it learns less reliably: 3 of 5 runs meet the
-# target, against that default's 11 of 11 (README "A faster shape").
+# to end 2.2-2.4x that default's agent-steps/s with one torch thread, 1.4-1.7x with two
+# (docs/learning/throughput.md), but it learns less reliably: 3 of 5 runs meet the
+# target, against that default's 11 of 11 (docs/learning/fixed.md "A faster shape").
 timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   scenario: fixed

@@ -1,7 +1,7 @@
 # The default's env, reward, exploration and update beside the rollout (ppo.overlap,
-# training/overlap.py) with 32x32 nets and 3 epochs per update, where the overlapped update
-# takes less time than the rollout beside it (README "The update beside the rollout"): 1 of 3
-# runs meets the target, against 3 of 3 with 64x64 nets and 2 epochs (the default's shape).
+# training/overlap.py) with 32x32 nets and 3 epochs per update, where the overlapped update takes
+# less time than the rollout beside it (docs/learning/fixed.md "The update beside the rollout"): 1
+# of 3 runs meets the target, against 3 of 3 with 64x64 nets and 2 epochs (the default's shape).
 timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:
   scenario: fixed

@@ -2,9 +2,10 @@
 # with log sigma -1 -> -4, the time-and-energy reward, 60 s training episodes, the torque scaled
 # into the box) with the fixed default's update: 2 epochs, the update beside the rollout
 # (ppo.overlap, training/overlap.py). 40 M agent-steps in 302-414 s, where the sequential
-# switching_scale.yaml stopped at its 14-min limit at 31-38 M; 10 of 13 (seed, test set) pairs of
-# 10 runs meet the target, 4 of 7 fresh seeds; 80 M agent-steps did worse (README "The update
-# beside the rollout on switching"). Evaluate with --config switching.yaml --option saturation=scale.
+# switching_scale.yaml stopped at its 14-min limit at 31-38 M; 10 of 13 (seed, test set) pairs of 10
+# runs meet the target, 4 of 7 fresh seeds; 80 M agent-steps did worse (docs/learning/switching.md
+# "The update beside the rollout on switching"). Evaluate with --config switching.yaml --option
+# saturation=scale.
 timesteps: 40000000
 env:
   reward: {x0: 0.0, x0_log: 0.5, own: 0.0, nbr: 0.0, effort: 5.0, collision: 10.0, success: 2.0, global_mix: 0.0}

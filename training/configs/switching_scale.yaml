@@ -1,9 +1,9 @@
 # Randomized `switching` from scratch, `switching_wide_gains.yaml` (gains around control2 k = 2,
-# position gain 2 in a box of 0.25-16, gSDE with log sigma -1 -> -4, the time-and-energy
-# reward, 60 s training episodes) with `saturation: scale`: a torque outside the box is scaled
-# onto it per agent, its direction kept, instead of clipped per joint. The failing seeds of
-# switching_wide_gains.yaml diverge on a few starts where corner gains at t = 0 saturate the
-# arm; offline the same models under scaling diverge on none (README "Saturation").
+# position gain 2 in a box of 0.25-16, gSDE with log sigma -1 -> -4, the time-and-energy reward, 60
+# s training episodes) with `saturation: scale`: a torque outside the box is scaled onto it per
+# agent, its direction kept, instead of clipped per joint. The failing seeds of
+# switching_wide_gains.yaml diverge on a few starts where corner gains at t = 0 saturate the arm;
+# offline the same models under scaling diverge on none (docs/learning/switching.md "Saturation").
 # Evaluate with --config switching.yaml --option saturation=scale (200 s episodes).
 timesteps: 40000000       # agent-steps (the default's until it took 80 M)
 env:

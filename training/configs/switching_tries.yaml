@@ -1,9 +1,9 @@
-# `switching_overlap.yaml` trained twice in one run (`tries: 2`, training.train._train_tries):
-# try i with its own training episodes and torch seed, each with half the 840-s time limit; the
-# try whose best/ ranks first on validation (success, then the margin against the validation
-# front) is the run. One try of switching_overlap.yaml meets the target on about 60 % of fresh
-# seeds (README "The update beside the rollout on switching"), and a failing try shows it on
-# validation; two tries take 2 x 302-414 s. Evaluate with --config switching.yaml --option
+# `switching_overlap.yaml` trained twice in one run (`tries: 2`, training.train._train_tries): try i
+# with its own training episodes and torch seed, each with half the 840-s time limit; the try whose
+# best/ ranks first on validation (success, then the margin against the validation front) is the
+# run. One try of switching_overlap.yaml meets the target on about 60 % of fresh seeds
+# (docs/learning/switching.md "The update beside the rollout on switching"), and a failing try shows
+# it on validation; two tries take 2 x 302-414 s. Evaluate with --config switching.yaml --option
 # saturation=scale.
 tries: 2
 timesteps: 40000000

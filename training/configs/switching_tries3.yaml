@@ -1,9 +1,9 @@
-# `switching_tries.yaml` with three tries (`tries: 3`, training.train._train_tries): each try
-# has a third of the 840-s time limit (280 s against 420 s; under a time limit the sigma
-# schedule follows the clock, so each try still ends at log sigma -4). Two tries met the target
-# on 7 of 8 fresh seeds (README "Two tries in one run"); this trades each try's length for a
-# third start, tried once on a slow machine (README "Three tries"). Evaluate with --config
-# switching.yaml --option saturation=scale.
+# `switching_tries.yaml` with three tries (`tries: 3`, training.train._train_tries): each try has a
+# third of the 840-s time limit (280 s against 420 s; under a time limit the sigma schedule follows
+# the clock, so each try still ends at log sigma -4). Two tries met the target on 7 of 8 fresh seeds
+# (docs/learning/switching.md "Two tries in one run"); this trades each try's length for a third
+# start, tried once on a slow machine (docs/learning/switching.md "Three tries"). Evaluate with
+# --config switching.yaml --option saturation=scale.
 tries: 3
 timesteps: 40000000
 env:
