@@ -605,6 +605,38 @@ def test_front_figure_draws_a_one_run_group_once_and_a_group_with_its_mean():
     ]
 
 
+def test_front_figure_zooms_on_a_tight_learned_cluster(tmp_path):
+    """A second panel appears where the learned seeds sit in a small part of the axes (the
+    window holds every seed, cut to the axes), not for one seed, seeds on one spot, or seeds
+    spread over the axes."""
+    from matplotlib.image import imread
+
+    from training.report import front_figure, zoom_window
+
+    pt = lambda e, t: {"energy_mean": e, "time_to_eps_mean": t}  # noqa: E731
+    tight = {"a": [pt(3000.0, 8.0), pt(3300.0, 8.4), pt(2900.0, 7.9)]}
+    win = zoom_window(tight, (100.0, 1e5), (1.0, 100.0))
+    assert win is not None and win[0] < 2900 and win[1] > 3300 and win[2] < 7.9 and win[3] > 8.4
+    assert zoom_window({"a": [pt(3000.0, 8.0)]}, (100.0, 1e5), (1.0, 100.0)) is None
+    blob = {"a": [pt(3000.0, 8.0), pt(3010.0, 8.02)]}  # one marker at any zoom
+    assert zoom_window(blob, (100.0, 1e5), (1.0, 100.0)) is None
+    edge = zoom_window({"a": [pt(110.0, 8.0), pt(150.0, 9.0)]}, (100.0, 1e5), (1.0, 100.0))
+    assert edge is not None and edge[0] == pytest.approx(100.0)  # cut to the axes
+    spread = {"a": [pt(200.0, 2.0), pt(5e4, 80.0)]}
+    assert zoom_window(spread, (100.0, 1e5), (1.0, 100.0)) is None
+    grid = [
+        {"law": "control2", "success_rate": 1.0, "energy_mean": e, "time_to_eps_mean": t}
+        for e, t in ((150.0, 90.0), (1e3, 30.0), (8e4, 2.0))
+    ]
+    expert = {"energy_mean": 500.0, "time_to_eps_mean": 50.0, "success_rate": 1.0}
+    tuned = {"law": "control2", "k": 2, "position_gain": 2, "test": pt(8e4, 2.0)}
+    widths = []
+    for name, learned in (("tight", tight), ("spread", spread)):
+        front_figure(grid, expert, tuned, learned, "t", tmp_path / f"{name}.png")
+        widths.append(imread(tmp_path / f"{name}.png").shape[1])
+    assert widths == [1800, 1020]  # 15 in and 8.5 in at 120 dpi
+
+
 def test_front_line_falls_in_time_as_energy_rises():
     """A grid point that stays on the (success, time, energy) front by its higher success alone
     keeps its marker but is not on the drawn time-energy staircase."""

@@ -296,7 +296,7 @@ def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
             continue
         col, mk = LEARNED_STYLES[gi % len(LEARNED_STYLES)]  # distinct colour and marker
         if ng == 1:  # one run: its point, once
-            ax.plot(e[good], t[good], mk, ms=9, color=col, mec="k", zorder=5,
+            ax.plot(e[good], t[good], mk, ms=11, color=col, mec="k", zorder=5,
                     label=f"learned: {name} (1 seed)")  # fmt: skip
             continue
         ax.plot(e[good], t[good], mk, ms=5, color=col, mec="k", mew=0.5, zorder=6, alpha=0.9,
@@ -317,6 +317,59 @@ def _draw_learned(ax: Any, learned: dict[str, list[dict[str, float]]]) -> None:
         )
 
 
+def zoom_window(
+    learned: dict[str, list[dict[str, float]]],
+    xlim: tuple[float, float],
+    ylim: tuple[float, float],
+    pad: float = 0.35,
+    min_decades: float = 0.3,
+    max_share: float = 0.35,
+    min_spread: float = 0.05,
+) -> tuple[float, float, float, float] | None:
+    """The log-axes window ``(x0, x1, y0, y1)`` around the learned seeds' points (padded by
+    ``pad`` of their span, at least ``min_decades`` wide and high, cut to the axes) for a zoom
+    panel, or ``None`` where it would not show more: fewer than two points, points within
+    ``min_spread`` decades of each other in both energy and time (one blob at any zoom), or a
+    window taking more than ``max_share`` of the axes' width or height."""
+    pts = [
+        (r["energy_mean"], r["time_to_eps_mean"])
+        for rows in learned.values()
+        for r in rows
+        if np.isfinite(r["time_to_eps_mean"]) and r["energy_mean"] > 0
+    ]
+    if len(pts) < 2:
+        return None
+    lx, ly = np.log10(np.array(pts)).T
+    if max(np.ptp(lx), np.ptp(ly)) < min_spread:
+        return None
+    win = []
+    for lo, hi in ((lx.min(), lx.max()), (ly.min(), ly.max())):
+        half = max((hi - lo) * (0.5 + pad), min_decades / 2)
+        mid = (lo + hi) / 2
+        win += [mid - half, mid + half]
+    full = np.log10(np.array([*xlim, *ylim]))
+    share = ((win[1] - win[0]) / (full[1] - full[0]), (win[3] - win[2]) / (full[3] - full[2]))
+    if max(share) > max_share:
+        return None
+    win = [max(win[0], full[0]), min(win[1], full[1]), max(win[2], full[2]), min(win[3], full[3])]
+    return tuple(float(v) for v in 10.0 ** np.array(win))  # type: ignore[return-value]
+
+
+def _log_ticks(ax: Any, plt: Any) -> None:
+    """Plain-number labels on log axes: majors on both, minors (2, 3, 5, 7) on time, and on
+    energy too where no power of ten lies inside the axis."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, ScalarFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(ScalarFormatter())
+        axis.set_minor_formatter(ScalarFormatter() if axis is ax.yaxis else plt.NullFormatter())
+    ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5, 7)))
+    lo, hi = ax.get_xlim()
+    if np.floor(np.log10(lo)) == np.floor(np.log10(hi)):  # no power of ten inside: label 2, 3, 5
+        ax.xaxis.set_minor_locator(LogLocator(subs=(1.5, 2, 3, 5, 7)))
+        ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:.2g}".replace("e+0", "e")))
+
+
 def front_figure(
     grid: list[dict[str, Any]],
     expert: dict[str, float],
@@ -329,56 +382,91 @@ def front_figure(
     """Time to ε against energy: every grid point (marker by law, colour by success), the
     front of the points with success ≥ the paper's expert's, the paper's and the tuned expert,
     each learned group (mean ± std over seeds) and the ``analytic`` baselines given by spec
-    (e.g. a gain schedule; black crosses)."""
+    (e.g. a gain schedule; black crosses). Where the learned seeds sit in a small part of the
+    axes (:func:`zoom_window`), a second panel shows that window, boxed on the first."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8.5, 7))
-    sc = _draw_grid(ax, grid, expert["success_rate"])
-    n_fail = sum(1 for r in grid if not np.isfinite(r["time_to_eps_mean"]))
-    _draw_experts(ax, expert, tuned)
-    _draw_learned(ax, learned)
     analytic = analytic or {}
-    for i, (name, r) in enumerate(analytic.items()):
-        ax.plot(r["energy_mean"], r["time_to_eps_mean"], "X", ms=10, color="k", mec="w",
-                mew=0.8, zorder=6, alpha=1.0 - 0.25 * (i % 3), label=f"analytic: {name}")  # fmt: skip
+
+    def draw(ax: Any) -> Any:
+        sc = _draw_grid(ax, grid, expert["success_rate"])
+        _draw_experts(ax, expert, tuned)
+        _draw_learned(ax, learned)
+        for i, (name, r) in enumerate(analytic.items()):
+            # above the learned markers and smaller than a one-seed point's (ms 11): a learned
+            # policy sitting on its base law shows both
+            ax.plot(r["energy_mean"], r["time_to_eps_mean"], "X", ms=7, color="k", mec="w",
+                    mew=0.8, zorder=7, alpha=1.0 - 0.25 * (i % 3), label=f"analytic: {name}")  # fmt: skip
+        return sc
+
     times = [r["time_to_eps_mean"] for r in grid] + [expert["time_to_eps_mean"]]
     times += [r["time_to_eps_mean"] for r in analytic.values()]
     times += [s["time_to_eps_mean"] for per in learned.values() for s in per]
     drawn = bool(np.isfinite(np.asarray(times, dtype=float)).any())
-    if drawn:
+    win = None
+    if drawn:  # where the whole drawing puts its limits, to see whether a zoom magnifies
+        fig, ax = plt.subplots()
+        draw(ax)
         ax.set_xscale("log")
         ax.set_yscale("log")
-    else:  # nothing reached ε (e.g. episodes too short): nothing to place on log axes
+        win = zoom_window(learned, ax.get_xlim(), ax.get_ylim())
+        plt.close(fig)
+    if win is None:
+        fig, ax = plt.subplots(figsize=(8.5, 7))
+        axes = [ax]
+    else:
+        fig, axes = plt.subplots(1, 2, figsize=(15, 7.2))
+        ax = axes[0]
+    for a in axes:
+        sc = draw(a)
+    n_fail = sum(1 for r in grid if not np.isfinite(r["time_to_eps_mean"]))
+    for a in axes:
+        if drawn:
+            a.set_xscale("log")
+            a.set_yscale("log")
+        a.set_xlabel("control energy Σ‖τ‖² dt of the applied torque [N²·m²·s]")
+        a.grid(alpha=0.3, which="both")
+    if not drawn:  # nothing reached ε (e.g. episodes too short): nothing to place on log axes
         ax.text(0.5, 0.5, "no policy reached ε", ha="center", transform=ax.transAxes)
-    ax.set_xlabel("control energy Σ‖τ‖² dt of the applied torque [N²·m²·s]")
     ax.set_ylabel("time to ε [s] (successful episodes)")
-    ax.grid(alpha=0.3, which="both")
-    if sc is not None:
-        fig.colorbar(sc, ax=ax, label="success rate")
     ttl = title.replace(", τ_max", "\nτ_max")
     if n_fail:
         ttl += f"; {n_fail} grid point{'s' * (n_fail > 1)} never reached ε (not drawn)"
-    ax.set_title(ttl, fontsize=10)
-    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
-    if not drawn:
+    if win is not None:
+        az = axes[1]
+        az.set_xlim(win[:2])
+        az.set_ylim(win[2:])
+        az.set_title("zoom: the learned policies' region (the box on the left)", fontsize=10)
+        ax.indicate_inset((win[0], win[2], win[1] - win[0], win[3] - win[2]), edgecolor="0.2")
+        fig.suptitle(ttl, fontsize=11)
+    else:
+        ax.set_title(ttl, fontsize=10)
+    handles, labels = ax.get_legend_handles_labels()
+    if win is not None:  # fixed margins (tight_layout does not place a bar beside two panels)
+        bottom = 0.1 + 0.032 * -(-len(labels) // 4)
+        fig.subplots_adjust(left=0.05, right=0.9, top=0.88, bottom=bottom, wspace=0.15)
+        if sc is not None:
+            cax = fig.add_axes((0.915, bottom, 0.012, 0.88 - bottom))
+            fig.colorbar(sc, cax=cax, label="success rate")
+    elif sc is not None:
+        fig.colorbar(sc, ax=ax, label="success rate")
+    if win is None:
+        ax.legend(handles, labels, fontsize=7.5, loc="upper center",
+                  bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)  # fmt: skip
+    else:
+        fig.legend(handles, labels, fontsize=7.5, loc="lower center", ncol=4, frameon=False)
+    if drawn:
+        for a in axes:
+            _log_ticks(a, plt)
+    if win is None:
         _save_figure(fig, path)
-        return
-    from matplotlib.ticker import LogLocator, ScalarFormatter
-
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_formatter(ScalarFormatter())
-        axis.set_minor_formatter(ScalarFormatter() if axis is ax.yaxis else plt.NullFormatter())
-    ax.yaxis.set_minor_locator(LogLocator(subs=(2, 3, 5, 7)))
-    lo, hi = ax.get_xlim()
-    if np.floor(np.log10(lo)) == np.floor(np.log10(hi)):  # no power of ten inside: label 2, 3, 5
-        from matplotlib.ticker import FuncFormatter, LogLocator
-
-        ax.xaxis.set_minor_locator(LogLocator(subs=(1.5, 2, 3, 5, 7)))
-        ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:.2g}".replace("e+0", "e")))
-    _save_figure(fig, path)
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
 
 
 def _row_md(name: str, vals: list[dict[str, float]]) -> str:
