@@ -550,9 +550,9 @@ METRIC_PANELS = [
 def metrics_figure(
     results: dict[str, dict[str, float]], path: Path, title: str = "", r: float | None = None
 ) -> Path:
-    """The metrics side by side, one bar per policy (log scales where values span more than a
-    decade; a time to ε never reached reads "not reached"); ``r``: the collision distance,
-    drawn on the pair-distance panel."""
+    """The metrics side by side, one bar per policy labelled with its value (log scales where
+    values span more than a decade; a time to ε never reached reads "not reached"); ``r``: the
+    collision distance, drawn on the pair-distance panel."""
     plt = _pyplot()
     names = list(results)
     colors = [plt.cm.tab10(i % 10) for i in range(len(names))]
@@ -562,7 +562,11 @@ def metrics_figure(
         pos = vals[np.isfinite(vals) & (vals > 0)]
         log = log and pos.size > 0 and pos.max() > 10 * pos.min()
         fin = np.isfinite(vals) & ((not log) | (vals > 0))
-        ax.bar(np.flatnonzero(fin), vals[fin], color=[c for c, f in zip(colors, fin) if f])
+        bars = ax.bar(np.flatnonzero(fin), vals[fin], color=[c for c, f in zip(colors, fin) if f])
+        # each bar's value (a log axis makes small bars look like nothing): 3 significant digits
+        ax.bar_label(bars, labels=[f"{v:.3g}".replace("e+0", "e") for v in vals[fin]], fontsize=7,
+                     padding=1.5)  # fmt: skip
+        ax.margins(y=0.12)
         if log and fin.any():
             ax.set_yscale("log")
         if k == "return_mean" and fin.any() and np.nanmin(vals) < 0 < -np.nanmin(vals) / 1e3:
@@ -572,7 +576,7 @@ def metrics_figure(
         zero = fin & (vals == 0)
         if zero.all():  # a flat panel (e.g. agents that meet: pair distance 0): no ±0.05 axis
             ax.set_ylim(0, 1 if r is None or k != "min_pair_dist" else 1.5 * r)
-        for i in np.flatnonzero(~fin | zero):
+        for i in np.flatnonzero(~fin):  # a drawn zero bar has its label
             txt = "not reached" if k == "time_to_eps_mean" else "0" if vals[i] == 0 else "n/a"
             ax.text(i, 0.5, txt, transform=ax.get_xaxis_transform(), ha="center", va="center",
                     rotation=90, fontsize=8, color="0.3")  # fmt: skip
@@ -581,8 +585,8 @@ def metrics_figure(
         ax.set_xlim(-0.6, len(names) - 0.4)
         if k == "min_pair_dist" and r is not None:
             ax.axhline(r, color="k", ls="--", lw=1)
-            ax.text(0.01, r, f" r = {r:g}", transform=ax.get_yaxis_transform(),
-                    va="top", ha="left", fontsize=7)  # fmt: skip
+            ax.text(0.01, r, f" r = {r:g}", transform=ax.get_yaxis_transform(), va="top",
+                    ha="left", fontsize=7, bbox={"fc": "white", "ec": "none", "pad": 1})  # fmt: skip
         ax.set_title(lab, fontsize=10)
         ax.grid(axis="y", alpha=0.3, which="both")
     fig.suptitle(title or "evaluation", fontsize=10)
@@ -611,13 +615,14 @@ def trajectories_figure(
         ax.set_visible(False)
     for ax, nm in zip(axes.ravel(), names):
         tr = batches[nm].traj
+        o = None
         if tr.shape[-1] == 2:
             o = x0.outline() + batches[nm].shift0 if hasattr(x0, "outline") else None
             _draw_trajectories(ax, tr, o)
         ep = f"episode 0 (seed {seed0})" if seed0 is not None else "episode 0"
+        key = "× start, ● end" + (", green: X₀" if o is not None else "")  # no legend on the data
         ax.set_title(
-            f"{nm}\n{ep}; success over all episodes {results[nm]['success_rate']:.2f}\n"
-            "× start, ● end",
+            f"{nm}\n{ep}; success over all episodes {results[nm]['success_rate']:.2f}\n{key}",
             fontsize=8,
         )
     fig.tight_layout()
@@ -646,7 +651,7 @@ def _draw_trajectories(ax: Any, tr: np.ndarray, o: np.ndarray | None) -> None:
         ax.plot(tr[0, i, 0], tr[0, i, 1], "x", ms=5, color=c)
         ax.plot(tr[-1, i, 0], tr[-1, i, 1], "o", ms=6, color=c, mec="k", zorder=4)
     if o is not None:
-        ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35, zorder=3, label="X₀")
+        ax.fill(o[:, 0], o[:, 1], color="tab:green", alpha=0.35, zorder=3)
         ax.plot(o[:, 0], o[:, 1], color="darkgreen", lw=1.5, zorder=3)
         span = np.ptp(tr.reshape(-1, 2), axis=0).max()
         size = max(np.ptp(o, axis=0).max(), 1e-9)
@@ -663,7 +668,6 @@ def _draw_trajectories(ax: Any, tr: np.ndarray, o: np.ndarray | None) -> None:
     ax.set_aspect("equal", "datalim")
     ax.set_xlabel("q₁ [rad]")
     ax.set_ylabel("q₂ [rad]")
-    ax.legend(loc="lower left", fontsize=7)
 
 
 FILTER_MODES = ("config", "off", "on", "both")
