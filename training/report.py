@@ -81,12 +81,14 @@ def run_model(run: Path, which: str = "best") -> Path:
 
 
 def _save_figure(
-    fig: Any, path: Path, rect: tuple[float, float, float, float] | None = None
+    fig: Any, path: Path, rect: tuple[float, float, float, float] | None = None, tight: bool = True
 ) -> None:
-    """Lay out (inside ``rect`` of the figure, if given), write ``path`` (120 dpi), close ``fig``."""
+    """Lay out (inside ``rect`` of the figure, if given; not with ``tight=False``, for a figure
+    laid out by hand), write ``path`` (120 dpi), close ``fig``."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout(rect=rect)
+    if tight:
+        fig.tight_layout(rect=rect)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -461,12 +463,7 @@ def front_figure(
     if drawn:
         for a in axes:
             _log_ticks(a, plt)
-    if win is None:
-        _save_figure(fig, path)
-    else:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+    _save_figure(fig, path, tight=win is None)
 
 
 def _row_md(name: str, vals: list[dict[str, float]]) -> str:
