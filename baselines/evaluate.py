@@ -116,14 +116,14 @@ FRONT_BATCH_ENVS = 2048
 
 
 def run_many(
-    policies: list[Policy], seeds: list[int], env_options: dict[str, Any]
+    policies: list[Policy], seeds: list[int], env_options: dict[str, Any], progress: bool = False
 ) -> list[EpisodeBatch]:
     """:func:`run_episodes` of each policy on the same ``seeds``, those that run under the same
     env options (:func:`policy_env_options`: one action space) side by side in one env batch
     of up to :data:`FRONT_BATCH_ENVS` envs — experts of one law that differ in k and position
     gain as an :class:`~baselines.policies.ExpertGrid` (one law evaluation per step), others as
     :class:`~baselines.policies.PolicyBlocks`; each result exactly the policy's run alone, in
-    the order given."""
+    the order given; ``progress``: a bar over each batch's env steps."""
     from .policies import PolicyBlocks
 
     groups: dict[tuple[str, str | None, int], list[int]] = {}
@@ -138,23 +138,30 @@ def run_many(
         for lo in range(0, len(idx), per_batch):
             part = idx[lo : lo + per_batch]
             pols = [policies[i] for i in part]
-            if len(pols) == 1:
-                one = pols[0]
-            else:
-                one = (ExpertGrid if grid_key else PolicyBlocks)(pols, len(seeds))
-                one.env_action = getattr(pols[0], "env_action", None)
-            for i, eb in zip(part, run_blocks(one, seeds, env_options, len(pols)), strict=True):
+            one = (
+                pols[0]
+                if len(pols) == 1
+                else (ExpertGrid if grid_key else PolicyBlocks)(pols, len(seeds))
+            )
+            bar = f"{len(pols)} policies × {len(seeds)} episodes" if progress else None
+            ebs = run_blocks(one, seeds, env_options, len(pols), progress=bar)
+            for i, eb in zip(part, ebs, strict=True):
                 out[i] = eb
     return out  # type: ignore[return-value]
 
 
 def run_blocks(
-    policy: Policy, seeds: list[int], env_options: dict[str, Any], blocks: int
+    policy: Policy,
+    seeds: list[int],
+    env_options: dict[str, Any],
+    blocks: int,
+    progress: str | None = None,
 ) -> list[EpisodeBatch]:
     """:func:`run_episodes` over ``blocks`` copies of ``seeds`` in one env batch (block ``b``
     is envs ``b·len(seeds)…``; ``policy`` acts on all of them, e.g. an :class:`ExpertGrid`):
     one :class:`EpisodeBatch` per block, each exactly what its block run alone gives (episodes
-    never interact; a block's step count and trajectory end where its own episodes end)."""
+    never interact; a block's step count and trajectory end where its own episodes end).
+    ``progress``: the label of a bar over env steps (none by default)."""
     S = len(seeds)
     b = make_core(policy_env_options(policy, env_options), num_envs=S * blocks)
     b.reset(seeds=list(seeds) * blocks)
@@ -179,7 +186,10 @@ def run_blocks(
     last_dist = np.zeros(E)
     success_now = np.zeros(E, dtype=bool)
     spread_counts = b.reward_fn.needs_spread  # collision-avoiding laws: ε of X_0 alone
+    bar = _step_bar(progress, b.max_cycles)
     while alive.any():
+        if bar is not None:
+            bar.update()
         act = policy.act_batch(obs)
         act = np.where(alive[:, None, None], act, 0.0)
         obs, rew, term, trunc, info = b.step(act)
@@ -207,6 +217,8 @@ def run_blocks(
         traj.append(b.q[first].copy())
         ts.append(b.t[first].copy())
         alive &= ~(term | trunc)
+    if bar is not None:
+        bar.close()
     success = success_now & ~ever_collided & ~diverged
     traj_a, ts_a = np.asarray(traj), np.asarray(ts, dtype=float)
     out = []
@@ -232,6 +244,17 @@ def run_blocks(
             )
         )
     return out
+
+
+def _step_bar(label: str | None, total: int) -> Any:
+    """A tqdm bar over env steps labelled ``label`` (``None``: no bar, or tqdm missing)."""
+    if label is None:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, desc=label, unit="step", leave=False)
 
 
 # ---------------------------------------------------------------------------------- policies
@@ -709,10 +732,10 @@ def evaluate(
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover
         tqdm = None
-    it = tqdm(policies, desc="policies", disable=not progress) if tqdm else policies
+    it = tqdm(policies, desc="loading policies", disable=not progress) if tqdm else policies
     tune = split_seeds("train", min(episodes, 20))
     pols = [make_policy(spec, env_options, tune_seeds=tune) for spec in it]
-    runs = [run_many(pols, seeds, opts) for _, opts in variants]  # side by side per variant
+    runs = [run_many(pols, seeds, opts, progress) for _, opts in variants]  # side by side
     for j, (spec, pol) in enumerate(zip(policies, pols, strict=True)):
         for (suffix, _), ebs in zip(variants, runs, strict=True):
             name = getattr(pol, "name", spec) + suffix

@@ -259,6 +259,7 @@ class ExpertGrid(Policy):
                 "run it on its own"
             )
         self.experts, self.block, self.base = list(experts), int(block), experts[0]
+        self.env_action = getattr(self.base, "env_action", None)  # the experts' space
         self._k = np.repeat([e.law.k for e in experts], block)[:, None, None]
         self._g = np.repeat([e.position_gain for e in experts], block)[:, None, None]
 

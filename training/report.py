@@ -409,13 +409,18 @@ def front_figure(
     times += [s["time_to_eps_mean"] for per in learned.values() for s in per]
     drawn = bool(np.isfinite(np.asarray(times, dtype=float)).any())
     win = None
-    if drawn:  # where the whole drawing puts its limits, to see whether a zoom magnifies
-        fig, ax = plt.subplots()
-        draw(ax)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        win = zoom_window(learned, ax.get_xlim(), ax.get_ylim())
-        plt.close(fig)
+    if drawn:  # the drawn points' extent, to see whether a zoom magnifies
+        pts = [*grid, expert, tuned["test"], *analytic.values()]
+        pts += [r for rows in learned.values() for r in rows]
+        e = np.array([r["energy_mean"] for r in pts], dtype=float)
+        t = np.array([r["time_to_eps_mean"] for r in pts], dtype=float)
+        on = np.isfinite(t) & (e > 0)
+
+        def lim(v: np.ndarray) -> tuple[float, float]:  # the extent with matplotlib's 5 % margin
+            lo, hi = np.log10(v.min()), np.log10(v.max())
+            return 10 ** (lo - 0.05 * (hi - lo)), 10 ** (hi + 0.05 * (hi - lo))
+
+        win = zoom_window(learned, lim(e[on]), lim(t[on]))
     if win is None:
         fig, ax = plt.subplots(figsize=(8.5, 7))
         axes = [ax]
