@@ -143,7 +143,8 @@ def run_many(
                 if len(pols) == 1
                 else (ExpertGrid if grid_key else PolicyBlocks)(pols, len(seeds))
             )
-            bar = f"{len(pols)} policies × {len(seeds)} episodes" if progress else None
+            bar = f"{len(pols)} polic{'ies' if len(pols) > 1 else 'y'} × {len(seeds)} episodes"
+            bar = bar if progress else None
             ebs = run_blocks(one, seeds, env_options, len(pols), progress=bar)
             for i, eb in zip(part, ebs, strict=True):
                 out[i] = eb
